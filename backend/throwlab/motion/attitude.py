@@ -1,0 +1,76 @@
+"""IMU attitude: the initial rotation at a still posture (seed §3.4.1) and strapdown integration of the
+gyroscope through the motion (seed §3.4.2, eqs 24–26).
+
+Deviations from the seed, on purpose:
+- Initial attitude by TRIAD from two vector pairs (gravity + a heading reference) instead of Euler angles
+  through eqs 17–20 (eq. 19 is garbled, eq. 20 has sign errors; ERRATA). The heading reference is either the
+  magnetic field read in the alignment posture (where the IMU's global attitude is known, ERRATA §3.4.1) or a
+  gyro-propagated forward direction when there is no magnetometer.
+- Strapdown by a 4th-order Magnus (two Gauss points on a cubic spline through the gyro samples), not the
+  first-order update of eq. 24: at 250 Hz a pitch's 0.5 rad per sample makes the first-order update drift.
+  The per-interval increments are composed with a parallel prefix product (log₂N vectorised passes),
+  so there is no per-sample Python loop. Quaternions stay unit by construction (eq. 26's normalisation).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+from scipy.spatial.transform import Rotation
+
+_GAUSS = np.sqrt(3.0) / 6.0
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    return v / np.linalg.norm(v, axis=-1, keepdims=True)
+
+
+def triad(primary_imu: np.ndarray, secondary_imu: np.ndarray, primary_g: np.ndarray,
+          secondary_g: np.ndarray) -> np.ndarray:
+    """R_g_imu (3, 3) that maps ``primary_imu`` exactly onto the direction ``primary_g`` and puts
+    ``secondary_imu`` in the plane of (``primary_g``, ``secondary_g``) on its side.
+
+    Inputs are (3,) vectors in the IMU and global frames (any length; only directions matter).
+    """
+    def basis(p: np.ndarray, s: np.ndarray) -> np.ndarray:
+        t1 = _unit(p)
+        t2 = _unit(np.cross(t1, s))
+        return np.stack([t1, t2, np.cross(t1, t2)], axis=1)
+
+    return basis(primary_g, secondary_g) @ basis(primary_imu, secondary_imu).T
+
+
+def strapdown_increments(t_s: np.ndarray, gyr_rps: np.ndarray) -> Rotation:
+    """Rotation increments ``R_k←k+1`` (N−1) between consecutive samples from body rates.
+
+    t_s: (N,) s, strictly increasing (non-uniform allowed); gyr_rps: (N, 3) bias-corrected rates, IMU frame.
+    """
+    h = np.diff(t_s)[:, None]
+    spline = CubicSpline(t_s, gyr_rps, axis=0, bc_type="not-a-knot")
+    ta = t_s[:-1, None] + h * (0.5 - _GAUSS)
+    tb = t_s[:-1, None] + h * (0.5 + _GAUSS)
+    w1, w2 = spline(ta[:, 0]), spline(tb[:, 0])
+    theta = 0.5 * h * (w1 + w2) + (np.sqrt(3.0) / 12.0) * h**2 * np.cross(w1, w2)
+    return Rotation.from_rotvec(theta)
+
+
+def cumulative_product(increments: Rotation) -> Rotation:
+    """Prefix product ``P_k = Δ_1 Δ_2 … Δ_k`` (k = 1…M) by a Hillis–Steele scan: log₂M vectorised passes."""
+    q = increments.as_quat()
+    d = 1
+    m = q.shape[0]
+    while d < m:
+        left = Rotation.from_quat(q[:-d])
+        q = np.concatenate([q[:d], (left * Rotation.from_quat(q[d:])).as_quat()])
+        d *= 2
+    return Rotation.from_quat(q)
+
+
+def strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray) -> np.ndarray:
+    """Attitude R_g_imu (N, 3, 3) at every sample, from R0_g_imu (3, 3) at ``t_s[0]`` and bias-corrected
+    body rates ``gyr_rps`` (N, 3) in rad/s."""
+    if t_s.shape[0] < 2:
+        return R0_g_imu[None].copy()
+    P = cumulative_product(strapdown_increments(t_s, gyr_rps))
+    R0 = Rotation.from_matrix(R0_g_imu)
+    return np.concatenate([R0_g_imu[None], (R0 * P).as_matrix()])

@@ -1,0 +1,59 @@
+"""Frozen results of the analysis core; ``throwlab.formats.results_json`` writes them in the output contract."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .alignment import Alignment
+from .chain_timing import Lobe
+from .rotations import RotationRates
+from .trajectory import ArmPath
+
+TIMING_KEYS = ("upper_arm_internal_rotation", "elbow_extension", "forearm_pronation")
+
+
+@dataclass(frozen=True)
+class ThrowQuality:
+    """Data-quality verdict of one throw: ``ok`` / ``warn`` / ``bad`` with reasons a coach can read."""
+
+    verdict: str
+    reasons: tuple[str, ...]
+    dropped_samples: int
+    max_gap_s: float
+    elbow_mismatch_rms_m: float
+    elbow_mismatch_max_m: float
+    heading_source: str          # "magnetometer" or "gyroscope"
+
+
+@dataclass(frozen=True)
+class ThrowResult:
+    """One throw. Arrays are time-first on ``t_s`` (N,), session seconds; positions in metres with the
+    origin at the shoulder at ``start_s``; rotations R_g_*: (N, 3, 3); angular velocities rad/s, global."""
+
+    index: int
+    start_s: float
+    end_s: float
+    t_s: np.ndarray
+    rates: RotationRates
+    timing: dict[str, Lobe | None]
+    path: ArmPath
+    R_g_um: np.ndarray
+    R_g_fm: np.ndarray
+    omega_um_g: np.ndarray
+    omega_fm_g: np.ndarray
+    peak_forearm_speed_dps: float
+    quality: ThrowQuality
+
+
+@dataclass(frozen=True)
+class SessionResult:
+    """A whole session's analysis: alignment, still windows and every throw found."""
+
+    sample_rate_hz: float
+    handedness: str
+    alignment: dict[str, Alignment]
+    still_windows_s: tuple[tuple[float, float], ...]
+    throws: tuple[ThrowResult, ...]
+    warnings: tuple[str, ...]

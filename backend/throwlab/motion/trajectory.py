@@ -1,0 +1,78 @@
+"""Arm trajectory (seed §4.1.1, eqs 27–38, with the ERRATA's corrections).
+
+1. Gravity removed in the global frame (eqs 27–28): ``a_g = R_g_imu f_imu − [0, 0, g]``, with g the specific
+   force magnitude measured in the still window before the throw (absorbs the local gravity and the
+   accelerometer's scale error).
+2. Double integration (eqs 29–30) by cumulative Simpson's rule, with zero velocity in the still windows at
+   both ends: the velocity's drift is removed linearly so that it is zero at the window's end.
+3. Both IMUs start on one rigid chain (ERRATA §4.1.1): the shoulder at the origin, the upper-arm IMU at
+   ``R_g_um r_ium``, the elbow at ``R_g_um [0,0,−L_um]``, the forearm IMU at ``elbow + R_g_fm r_ifm``.
+4. Joint centres from each IMU (eqs 34–36), the elbow constraint of eq. 38 (weight w on the upper arm's
+   estimate), and the shoulder and wrist placed rigidly from the corrected elbow (the wrist is a joint
+   centre, not the forearm IMU: ERRATA eq. 37).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import cumulative_simpson
+
+G_UP = np.array([0.0, 0.0, 1.0])
+
+
+@dataclass(frozen=True)
+class ArmPath:
+    """Joint centres and IMU positions (N, 3) in metres, global axes, origin = shoulder at t_s[0].
+
+    elbow_mismatch_m: (N,) distance between the two elbow estimates before eq. 38's correction.
+    """
+
+    p_shoulder_g: np.ndarray
+    p_elbow_g: np.ndarray
+    p_wrist_g: np.ndarray
+    p_imu_um_g: np.ndarray
+    p_imu_fm_g: np.ndarray
+    elbow_mismatch_m: np.ndarray
+
+
+def free_acceleration(R_g_imu: np.ndarray, acc_imu_mps2: np.ndarray, g_mps2: float) -> np.ndarray:
+    """(N, 3) IMU acceleration in the global frame, gravity removed (eqs 27–28)."""
+    return np.einsum("nij,nj->ni", R_g_imu, acc_imu_mps2) - g_mps2 * G_UP
+
+
+def integrate_zupt(t_s: np.ndarray, a_g: np.ndarray, p0_g: np.ndarray) -> np.ndarray:
+    """(N, 3) position from acceleration (N, 3), at rest at both ends of the window, starting at p0_g (3,)."""
+    v = cumulative_simpson(a_g, x=t_s, axis=0, initial=0.0)
+    frac = ((t_s - t_s[0]) / (t_s[-1] - t_s[0]))[:, None]
+    v = v - frac * v[-1]
+    return p0_g + cumulative_simpson(v, x=t_s, axis=0, initial=0.0)
+
+
+def arm_path(t_s: np.ndarray, R_g_um: np.ndarray, R_g_fm: np.ndarray, a_imu_um_g: np.ndarray,
+             a_imu_fm_g: np.ndarray, r_imu_um: np.ndarray, r_imu_fm: np.ndarray, upper_arm_length_m: float,
+             forearm_length_m: float, elbow_weight: float = 0.5) -> ArmPath:
+    """Reconstruct the arm's path over one throw window.
+
+    t_s: (N,); R_g_um, R_g_fm: (N, 3, 3) segment attitudes; a_imu_*_g: (N, 3) free accelerations (m/s²);
+    r_imu_um, r_imu_fm: (3,) IMU positions in their segment frames from the proximal joint (m).
+    elbow_weight: w of eq. 38 (0.5: both IMUs trusted equally).
+    """
+    l_um = np.array([0.0, 0.0, -upper_arm_length_m])
+    l_fm = np.array([0.0, 0.0, -forearm_length_m])
+    p0_ium = R_g_um[0] @ r_imu_um
+    p0_ifm = R_g_um[0] @ l_um + R_g_fm[0] @ r_imu_fm
+    p_ium = integrate_zupt(t_s, a_imu_um_g, p0_ium)
+    p_ifm = integrate_zupt(t_s, a_imu_fm_g, p0_ifm)
+    elbow_um = p_ium - R_g_um @ r_imu_um + R_g_um @ l_um          # eqs 34–35
+    elbow_fm = p_ifm - R_g_fm @ r_imu_fm                          # eq. 36
+    elbow = elbow_weight * elbow_um + (1.0 - elbow_weight) * elbow_fm  # eq. 38
+    return ArmPath(
+        p_shoulder_g=elbow - R_g_um @ l_um,
+        p_elbow_g=elbow,
+        p_wrist_g=elbow + R_g_fm @ l_fm,
+        p_imu_um_g=p_ium,
+        p_imu_fm_g=p_ifm,
+        elbow_mismatch_m=np.linalg.norm(elbow_um - elbow_fm, axis=1),
+    )
