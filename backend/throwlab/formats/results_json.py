@@ -1,0 +1,81 @@
+"""The output contract (docs/output_contract.md): a SessionResult as JSON-ready dicts, and its writer.
+
+Names, units and meanings of the contract's fields are fixed; extra fields may be added. Values are rounded
+to what the physics can support (µs, 0.001 °/s, 0.01 mm) to keep files small.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from ..motion.results import SessionResult, ThrowResult
+
+ROTATION_KEYS = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow_fx_es_dps",
+                 "forearm_pn_sn": "forearm_pn_sn_dps"}
+
+
+def _r(x: np.ndarray, decimals: int) -> list:
+    return np.round(np.asarray(x, dtype=float), decimals).tolist()
+
+
+def throw_to_dict(th: ThrowResult) -> dict:
+    """One throw in the output contract."""
+    q = th.quality
+    return {
+        "index": th.index,
+        "start_s": round(th.start_s, 6),
+        "end_s": round(th.end_s, 6),
+        "time_s": _r(th.t_s, 6),
+        "rotations_dps": {k: _r(getattr(th.rates, a), 3) for k, a in ROTATION_KEYS.items()},
+        "elbow_angle_deg": _r(th.rates.elbow_angle_deg, 3),
+        "timing": {k: (None if lobe is None else {
+            "start_s": round(lobe.start_s, 6), "end_s": round(lobe.end_s, 6), "peak_s": round(lobe.peak_s, 6),
+            "peak_dps": round(lobe.peak_dps, 3), "open_start": lobe.open_start, "open_end": lobe.open_end})
+            for k, lobe in th.timing.items()},
+        "trajectory_m": {
+            "shoulder": _r(th.path.p_shoulder_g, 5),
+            "elbow": _r(th.path.p_elbow_g, 5),
+            "wrist": _r(th.path.p_wrist_g, 5),
+            "upper_arm_imu": _r(th.path.p_imu_um_g, 5),
+            "forearm_imu": _r(th.path.p_imu_fm_g, 5),
+        },
+        "peak_forearm_speed_dps": round(th.peak_forearm_speed_dps, 3),
+        "kinetics": {},
+        "quality": {
+            "verdict": q.verdict, "reasons": list(q.reasons), "dropped_samples": q.dropped_samples,
+            "max_gap_s": round(q.max_gap_s, 6), "elbow_mismatch_rms_m": round(q.elbow_mismatch_rms_m, 5),
+            "elbow_mismatch_max_m": round(q.elbow_mismatch_max_m, 5), "heading_source": q.heading_source,
+        },
+    }
+
+
+def session_to_dict(res: SessionResult) -> dict:
+    """The whole session in the output contract."""
+    return {
+        "sample_rate_hz": round(res.sample_rate_hz, 6),
+        "handedness": res.handedness,
+        "alignment": {seg: {"R_seg_imu": _r(a.R_seg_imu, 9), "axis_share": round(a.axis_share, 4),
+                            "axis_tilt_deg": round(a.axis_tilt_deg, 3), "amplitude_deg": round(a.amplitude_deg, 2)}
+                      for seg, a in res.alignment.items()},
+        "still_windows_s": [[round(a, 6), round(b, 6)] for a, b in res.still_windows_s],
+        "warnings": list(res.warnings),
+        "throws": [throw_to_dict(th) for th in res.throws],
+    }
+
+
+def write_json_atomic(path: str | os.PathLike, obj: dict) -> None:
+    """Write ``obj`` as JSON to ``path`` through a temporary file: a reader never sees half a file."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
+    try:
+        with os.fdopen(fd, "w") as f:
+            json.dump(obj, f, separators=(",", ":"))
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
