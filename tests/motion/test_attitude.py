@@ -60,3 +60,13 @@ def test_triad_recovers_a_rotation_exactly(seed):
     est = triad(R.T @ (9.81 * up_g), R.T @ (47 * m_g), up_g, m_g)
     np.testing.assert_allclose(est, R, atol=1e-12)
     np.testing.assert_allclose(est @ est.T, np.eye(3), atol=1e-12)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(min_value=0, max_value=10_000))
+def test_quaternion_product_equals_scipy_composition(seed):
+    from throwlab.motion.attitude import quat_multiply_xyzw
+
+    a, b = Rotation.random(7, random_state=seed), Rotation.random(7, random_state=seed + 1)
+    ours = Rotation.from_quat(quat_multiply_xyzw(a.as_quat(), b.as_quat()))
+    assert ((a * b).inv() * ours).magnitude().max() < 1e-12

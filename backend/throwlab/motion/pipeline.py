@@ -7,6 +7,7 @@ trajectory → quality. Every stage is a module of its own; this one only wires 
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 from typing import Callable
 
@@ -99,7 +100,7 @@ class _ImuContext:
     imu: ImuRecording
     alignment: Alignment
     mag_ref_g: np.ndarray | None
-    gyro_R_at_still: dict[int, np.ndarray]
+    gyro_R_at_still: Callable[[], dict[int, np.ndarray]]   # lazily: only without a usable magnetometer
 
 
 def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings, trim: int
@@ -117,7 +118,7 @@ def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings,
             return triad(up, m, UP, ctx.mag_ref_g), "magnetometer", None
         warning = (f"magnetic field at the set position differs from the alignment reading (dip {dip:.0f}° vs "
                    f"{dip_ref:.0f}°, strength ×{norm_ratio:.2f}): heading from the gyroscope instead")
-    R = ctx.gyro_R_at_still[pre.i0]
+    R = ctx.gyro_R_at_still()[pre.i0]
     return R, "gyroscope", warning
 
 
@@ -223,11 +224,13 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
         alignment[name] = al
         use_mag = settings.use_magnetometer and imu.mag_ut is not None
         mag_ref = al.R_seg_imu @ _mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
-        needs_gyro_heading = not use_mag or True  # also the fallback for a disturbed magnetometer
-        R_stills = (gyro_attitudes_at_stills(imu, layout.stills[layout.stills.index(layout.neutral):],
-                                             al.R_seg_imu, trim) if needs_gyro_heading else [])
-        stills_from_neutral = layout.stills[layout.stills.index(layout.neutral):]
-        ctx[name] = _ImuContext(imu, al, mag_ref, {w.i0: R for w, R in zip(stills_from_neutral, R_stills)})
+        stills = layout.stills[layout.stills.index(layout.neutral):]
+
+        @functools.cache
+        def gyro_heading(imu=imu, al=al, stills=stills) -> dict[int, np.ndarray]:
+            return {w.i0: R for w, R in zip(stills, gyro_attitudes_at_stills(imu, stills, al.R_seg_imu, trim))}
+
+        ctx[name] = _ImuContext(imu, al, mag_ref, gyro_heading)
     if not layout.throws:
         warnings.append("no throws found: a throw starts from at least 1 s standing still and is much faster "
                         "than the moves between postures")
