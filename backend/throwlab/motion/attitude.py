@@ -74,7 +74,7 @@ def cumulative_product(increments: Rotation) -> Rotation:
     while d < q.shape[0]:
         q = np.concatenate([q[:d], quat_multiply_xyzw(q[:-d], q[d:])])
         d *= 2
-    return Rotation.from_quat(q)  # normalises
+    return Rotation.from_quat(q)  # normalises (eq. 26)
 
 
 def strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray) -> np.ndarray:
@@ -82,6 +82,6 @@ def strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray) -> np.
     body rates ``gyr_rps`` (N, 3) in rad/s."""
     if t_s.shape[0] < 2:
         return R0_g_imu[None].copy()
-    P = cumulative_product(strapdown_increments(t_s, gyr_rps))
-    R0 = Rotation.from_matrix(R0_g_imu)
-    return np.concatenate([R0_g_imu[None], (R0 * P).as_matrix()])
+    P = cumulative_product(strapdown_increments(t_s, gyr_rps)).as_quat()
+    q0 = np.broadcast_to(Rotation.from_matrix(R0_g_imu).as_quat(), P.shape)
+    return np.concatenate([R0_g_imu[None], Rotation.from_quat(quat_multiply_xyzw(q0, P)).as_matrix()])
