@@ -1,0 +1,174 @@
+"""The ``throwlab`` command: analyse a session bundle, simulate one.
+
+Heavy modules (numpy, scipy) are imported inside the commands, so ``throwlab --help`` answers at once.
+Exit codes: 0 success, 2 bad input or a recording that cannot be analysed (the message says which file,
+line or field, or what part of the protocol is missing); nothing is written when a command fails.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+EPILOG_ANALYZE = """\
+A bundle is a folder or a .zip with upper_arm.csv and forearm.csv (x-io sensor CSV: Time (s), Gyroscope
+X/Y/Z (deg/s), Accelerometer X/Y/Z (g), optionally Magnetometer X/Y/Z (uT)) sharing one clock, and an
+optional session.json with the athlete's body mass, handedness and segment parameters.
+
+The recording must start with the alignment trial: at least 3 s standing still in the neutral posture
+(arm hanging, elbow straight, palm forward, facing the target), 5 shoulder flexion/extension repetitions
+with the elbow straight (arm raised forward first), then still again. Each throw starts from at least 1 s
+still in the set position and ends still. Throws are found automatically.
+
+example:  throwlab simulate demo.zip --throws 3 && throwlab analyze demo.zip --json demo.json
+"""
+
+
+class Progress:
+    """Progress on stderr when it is a terminal (quiet when piped): one line, rewritten in place."""
+
+    def __init__(self, enabled: bool) -> None:
+        self.enabled = enabled
+        self.t0 = time.perf_counter()
+
+    def __call__(self, stage: str, fraction: float) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r\033[K[{fraction * 100:3.0f}%] {stage}")
+            sys.stderr.flush()
+
+    def done(self) -> None:
+        if self.enabled:
+            sys.stderr.write(f"\r\033[Kanalysed in {time.perf_counter() - self.t0:.1f} s\n")
+
+
+def _fail(message: str) -> int:
+    print(f"throwlab: error: {message}", file=sys.stderr)
+    return 2
+
+
+def _summary(res) -> str:
+    lines = [f"{len(res.throws)} throw(s) found; sample rate {res.sample_rate_hz:.0f} Hz; "
+             f"{res.handedness}-handed"]
+    for w in res.warnings:
+        lines.append(f"  warning: {w}")
+    head = f"{'#':>3} {'start s':>9} {'end s':>9} {'IR °/s':>8} {'ext °/s':>8} {'pron °/s':>8}  " \
+           f"{'chain (ms after elbow ext. starts)':<36} quality"
+    lines.append(head)
+    for th in res.throws:
+        tm = th.timing
+        peak = lambda k: f"{tm[k].peak_dps:8.0f}" if tm[k] else f"{'—':>8}"  # noqa: E731
+        t0 = tm["elbow_extension"].start_s if tm["elbow_extension"] else th.start_s
+        order = " ".join(f"{lbl} {1000 * (tm[k].start_s - t0):+.0f}" for lbl, k in (
+            ("EXT", "elbow_extension"), ("IR", "upper_arm_internal_rotation"), ("PRO", "forearm_pronation"))
+            if tm[k])
+        q = th.quality
+        lines.append(f"{th.index:>3} {th.start_s:9.3f} {th.end_s:9.3f} {peak('upper_arm_internal_rotation')} "
+                     f"{peak('elbow_extension')} {peak('forearm_pronation')}  {order:<36} {q.verdict}")
+        for r in q.reasons:
+            lines.append(f"      {r}")
+    return "\n".join(lines)
+
+
+def cmd_analyze(args: argparse.Namespace) -> int:
+    from .formats.bundle import load_bundle
+    from .formats.errors import InputError
+    from .formats.results_json import session_to_dict, write_json_atomic
+    from .motion.errors import AnalysisError
+    from .motion.pipeline import analyze_session
+
+    from dataclasses import replace
+
+    from .motion.pipeline import AnalysisSettings
+
+    if not 0.0 <= args.elbow_weight <= 1.0:
+        return _fail(f"--elbow-weight {args.elbow_weight:g}: choose a weight from 0 to 1")
+    if args.min_throw_peak <= 0:
+        return _fail("--min-throw-peak must be positive")
+    defaults = AnalysisSettings()
+    settings = replace(defaults, elbow_weight=args.elbow_weight, upper_arm_k_factor=args.seed_k_factor,
+                       use_magnetometer=not args.ignore_magnetometer,
+                       segmentation=replace(defaults.segmentation, throw_min_peak_dps=args.min_throw_peak))
+    progress = Progress(sys.stderr.isatty() and not args.quiet)
+    try:
+        bundle = load_bundle(args.bundle)
+        for w in bundle.warnings:
+            print(f"throwlab: warning: {w}", file=sys.stderr)
+        result = analyze_session(bundle.recording, bundle.athlete, settings, progress=progress)
+    except InputError as e:
+        progress.done()
+        return _fail(str(e))
+    except AnalysisError as e:
+        progress.done()
+        return _fail(f"{args.bundle}: {e}")
+    progress.done()
+    if args.json:
+        write_json_atomic(args.json, session_to_dict(result))
+    print(_summary(result))
+    if args.json:
+        print(f"results written to {args.json}")
+    return 0
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    import json
+
+    from .formats.bundle import write_bundle
+    from .motion.simulate import SimulationSettings, simulate_session
+
+    if not 50 <= args.fs <= 4000:
+        return _fail(f"--fs {args.fs:g}: choose a sample rate from 50 to 4000 Hz")
+    if args.throws < 0:
+        return _fail("--throws must be 0 or more")
+    sim = simulate_session(SimulationSettings(fs_hz=args.fs, n_throws=args.throws, seed=args.seed,
+                                              handedness="left" if args.left else "right",
+                                              with_mag=not args.no_mag))
+    write_bundle(args.out, sim.recording, sim.athlete,
+                 extra_files={"truth.json": json.dumps(sim.truth, separators=(",", ":"))})
+    n = sim.recording.upper_arm.n_samples
+    print(f"simulated {args.throws} throw(s), {n / args.fs:.1f} s at {args.fs:g} Hz → {args.out}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="throwlab", description="Analyse overhead throws recorded with two IMUs "
+                                "(upper arm and forearm).")
+    p.add_argument("--version", action="version", version="throwlab 0.1.0")
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    a = sub.add_parser("analyze", help="find every throw in a session bundle and reconstruct it",
+                       description="Find every throw in a session bundle and reconstruct its rotation rates, "
+                       "kinematic-chain timing and arm path.", epilog=EPILOG_ANALYZE,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    a.add_argument("bundle", help="session folder or .zip")
+    a.add_argument("--json", metavar="OUT.json", help="write the full results (output contract) here")
+    a.add_argument("--quiet", action="store_true", help="no progress line")
+    a.add_argument("--ignore-magnetometer", action="store_true",
+                   help="take the heading from the gyroscope even when the files have magnetometer columns")
+    a.add_argument("--elbow-weight", type=float, default=0.5, metavar="W",
+                   help="weight of the upper-arm estimate in the elbow constraint, seed eq. 38 (default 0.5)")
+    a.add_argument("--seed-k-factor", action="store_true",
+                   help="scale the upper-arm long-axis rate by the seed's eq. 43 factor (default: rigid body)")
+    a.add_argument("--min-throw-peak", type=float, default=400.0, metavar="DPS",
+                   help="slowest forearm peak angular speed that counts as a throw, °/s (default 400)")
+    a.set_defaults(func=cmd_analyze)
+    s = sub.add_parser("simulate", help="write a simulated session bundle with its exact truth",
+                       description="Write a protocol-following simulated session (folder, or .zip if OUT ends "
+                       "with .zip) with truth.json: the exact results in the output contract.")
+    s.add_argument("out", metavar="OUT_BUNDLE")
+    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--throws", type=int, default=3, help="number of throws (default 3)")
+    s.add_argument("--fs", type=float, default=1000.0, help="sample rate in Hz (default 1000)")
+    s.add_argument("--left", action="store_true", help="a left-handed thrower")
+    s.add_argument("--no-mag", action="store_true", help="sensors without magnetometer")
+    s.set_defaults(func=cmd_simulate)
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    return args.func(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
