@@ -73,6 +73,9 @@ def write_json_atomic(path: str | os.PathLike, obj: dict) -> None:
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
     try:
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a results file is as readable as any other
         with os.fdopen(fd, "w") as f:
             json.dump(obj, f, separators=(",", ":"))
         os.replace(tmp, path)

@@ -1,0 +1,131 @@
+"""Layer 6 for the command line: real processes, real files, a real pseudo-terminal for progress."""
+
+from __future__ import annotations
+
+import json
+import os
+import pty
+import select
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+CMD = [sys.executable, "-m", "throwlab"]
+
+
+def run(*args: str, cwd: Path | None = None) -> subprocess.CompletedProcess:
+    return subprocess.run([*CMD, *args], capture_output=True, text=True, cwd=cwd, timeout=300)
+
+
+@pytest.fixture(scope="module")
+def bundle(tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("sim") / "session.zip"
+    r = run("simulate", str(out), "--throws", "2", "--fs", "500", "--seed", "3")
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+def test_simulate_then_analyze_gives_the_contract_and_the_truths_throws(bundle, tmp_path):
+    out = tmp_path / "res.json"
+    r = run("analyze", str(bundle), "--json", str(out))
+    assert r.returncode == 0, r.stderr
+    assert "2 throw(s) found" in r.stdout
+    assert "\033[" not in r.stderr  # piped: no progress line
+    res = json.loads(out.read_text())
+    truth = json.loads(zipfile.ZipFile(bundle).read("truth.json"))
+    assert set(res) >= {"sample_rate_hz", "alignment", "throws"}
+    assert res["sample_rate_hz"] == pytest.approx(500.0)
+    assert len(res["throws"]) == len(truth["throws"]) == 2
+    for th, tr in zip(res["throws"], truth["throws"]):
+        assert set(th) >= {"index", "start_s", "end_s", "time_s", "rotations_dps", "timing", "trajectory_m",
+                           "kinetics", "quality"}
+        assert set(th["rotations_dps"]) == {"upper_arm_in_ex", "elbow_fx_es", "forearm_pn_sn"}
+        assert set(th["timing"]) == {"upper_arm_internal_rotation", "elbow_extension", "forearm_pronation"}
+        n = len(th["time_s"])
+        assert all(len(v) == n for v in th["rotations_dps"].values())
+        assert np.asarray(th["trajectory_m"]["wrist"]).shape == (n, 3)
+        for k, lobe in th["timing"].items():
+            assert lobe["peak_dps"] == pytest.approx(tr["timing"][k]["peak_dps"], rel=0.02)
+        R = np.asarray(res["alignment"]["forearm"]["R_seg_imu"])
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-6)
+
+
+def test_progress_shows_on_a_terminal(bundle):
+    main, sub = pty.openpty()
+    proc = subprocess.Popen([*CMD, "analyze", str(bundle)], stdin=sub, stdout=sub, stderr=sub)
+    os.close(sub)
+    chunks = []
+    while True:
+        ready, _, _ = select.select([main], [], [], 60)
+        if not ready:
+            break
+        try:
+            data = os.read(main, 4096)
+        except OSError:  # the child closed the terminal
+            break
+        if not data:
+            break
+        chunks.append(data)
+    proc.wait(timeout=60)
+    os.close(main)
+    text = b"".join(chunks).decode(errors="replace")
+    assert proc.returncode == 0
+    assert "%]" in text and "analysed in" in text
+    assert "2 throw(s) found" in text
+
+
+def test_missing_sensor_file_exits_2_and_writes_nothing(tmp_path, bundle):
+    bad = tmp_path / "bad.zip"
+    with zipfile.ZipFile(bundle) as src, zipfile.ZipFile(bad, "w") as dst:
+        for name in src.namelist():
+            if name != "forearm.csv":
+                dst.writestr(name, src.read(name))
+    out = tmp_path / "res.json"
+    r = run("analyze", str(bad), "--json", str(out))
+    assert r.returncode == 2
+    assert "forearm.csv" in r.stderr
+    assert not out.exists()
+
+
+def test_malformed_csv_exits_2_naming_file_and_line(tmp_path, bundle):
+    folder = tmp_path / "b"
+    folder.mkdir()
+    with zipfile.ZipFile(bundle) as z:
+        z.extractall(folder)
+    lines = (folder / "upper_arm.csv").read_text().splitlines()
+    lines[41] = lines[41].replace(",", ",abc,", 1)
+    (folder / "upper_arm.csv").write_text("\n".join(lines) + "\n")
+    r = run("analyze", str(folder))
+    assert r.returncode == 2
+    assert "upper_arm.csv" in r.stderr and "42" in r.stderr
+
+
+def test_a_recording_without_the_protocol_exits_2_with_what_is_missing(tmp_path, bundle):
+    folder = tmp_path / "b"
+    folder.mkdir()
+    with zipfile.ZipFile(bundle) as z:
+        z.extractall(folder)
+    for name in ("upper_arm.csv", "forearm.csv"):
+        lines = (folder / name).read_text().splitlines()
+        (folder / name).write_text("\n".join([lines[0], *lines[1 + 20 * 500:]]) + "\n")  # cut the first 20 s
+    r = run("analyze", str(folder))
+    assert r.returncode == 2
+    assert "alignment" in r.stderr
+
+
+def test_the_command_starts_without_importing_numpy():
+    code = "import sys, throwlab.cli; print('numpy' in sys.modules, 'scipy' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.split() == ["False", "False"]
+    r = run("--help")
+    assert r.returncode == 0 and "analyze" in r.stdout and "simulate" in r.stdout
+
+
+def test_bad_options_exit_2(tmp_path, bundle):
+    assert run("analyze", str(bundle), "--elbow-weight", "3").returncode == 2
+    assert run("simulate", str(tmp_path / "x.zip"), "--fs", "10").returncode == 2
+    assert run("analyze", str(tmp_path / "does-not-exist.zip")).returncode == 2
