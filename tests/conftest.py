@@ -1,12 +1,9 @@
-"""Shared fixtures: simulated sessions (made once per test run) and scoring helpers."""
+"""Shared fixtures: simulated sessions, made and analysed once per test run."""
 
 from __future__ import annotations
 
-import numpy as np
 import pytest
 
-from throwlab.evaluation import common_samples as on_common_times  # noqa: F401  (re-exported for tests)
-from throwlab.evaluation import nrmse, peak_error  # noqa: F401
 from throwlab.motion.pipeline import analyze_session
 from throwlab.motion.simulate import SimulationSettings, simulate_session
 

@@ -10,7 +10,6 @@ from __future__ import annotations
 import argparse
 import sys
 import time
-from pathlib import Path
 
 EPILOG_ANALYZE = """\
 A bundle is a folder or a .zip with upper_arm.csv and forearm.csv (x-io sensor CSV: Time (s), Gyroscope

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from tests.conftest import nrmse, peak_error
+from throwlab.evaluation import nrmse, peak_error
 from throwlab.motion.alignment import align_imu
 from throwlab.motion.attitude import strapdown
 from throwlab.motion.frames import FrameGraph

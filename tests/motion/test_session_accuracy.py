@@ -10,7 +10,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from tests.conftest import CASES, nrmse, on_common_times, peak_error
+from tests.conftest import CASES
+from throwlab.evaluation import common_samples as on_common_times
+from throwlab.evaluation import nrmse, peak_error
 
 ROT = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow_fx_es_dps",
        "forearm_pn_sn": "forearm_pn_sn_dps"}

@@ -22,7 +22,7 @@ from .frames import FrameGraph
 from .handedness import mirror_arm, mirror_points, mirror_rotation
 from .recording import ArmRecording, ImuRecording
 from .results import TIMING_KEYS, SessionResult, ThrowQuality, ThrowResult
-from .rotations import RotationRates, rotation_rates
+from .rotations import rotation_rates
 from .segmentation import SegmentationSettings, SessionLayout, Window, session_layout
 from .trajectory import ArmPath, arm_path, free_acceleration
 
