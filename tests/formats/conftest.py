@@ -6,6 +6,7 @@ package's ``conftest`` module.
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,9 @@ import pytest
 from throwlab.formats.xio_csv import XIO_COLUMNS, XIO_COLUMNS_NO_MAG
 from throwlab.motion.recording import ArmRecording, ImuRecording
 
-XIO_SAMPLE = Path(__file__).resolve().parents[3] / "shared" / "data" / "formats" / "xio_fusion" / "sensor_data.csv"
+#: The team's shared folder lies beside the repository (CI lays a copy there); THROWLAB_SHARED overrides.
+SHARED_DIR = Path(os.environ.get("THROWLAB_SHARED", Path(__file__).resolve().parents[3] / "shared"))
+XIO_SAMPLE = SHARED_DIR / "data" / "formats" / "xio_fusion" / "sensor_data.csv"
 HEADER_MAG = ",".join(XIO_COLUMNS)
 HEADER_NO_MAG = ",".join(XIO_COLUMNS_NO_MAG)
 
@@ -22,7 +25,8 @@ HEADER_NO_MAG = ",".join(XIO_COLUMNS_NO_MAG)
 @pytest.fixture
 def xio_sample() -> Path:
     if not XIO_SAMPLE.exists():
-        pytest.skip(f"vendor sample not found at {XIO_SAMPLE}")
+        pytest.fail(f"vendor sample not found at {XIO_SAMPLE}: put the shared folder beside the repository "
+                    "or set THROWLAB_SHARED")
     return XIO_SAMPLE
 
 
