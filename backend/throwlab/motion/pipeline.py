@@ -138,7 +138,7 @@ def _analyze_throw(index: int, layout: SessionLayout, j: int, ctx: dict[str, _Im
     i1 = min(post.i0 + margin, post.i0 + post.n // 2)
     t = ctx["upper_arm"].imu.t_s[i0:i1]
     graph = FrameGraph()
-    omega_imu, acc_free, reasons, sources = {}, {}, [], set()
+    gyr_by_frame, acc_free, reasons, sources = {}, {}, [], set()
     for name in IMUS:
         c = ctx[name]
         gyr = c.imu.gyr_rps[i0:i1] - _bias_series(c.imu, pre, post, i0, i1, trim)
@@ -149,10 +149,12 @@ def _analyze_throw(index: int, layout: SessionLayout, j: int, ctx: dict[str, _Im
         R_g_imu = strapdown(t, gyr, R0)
         graph.add_transform("g", IMU_FRAME[name], R_g_imu)
         graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], c.alignment.R_seg_imu)
-        omega_imu[name] = np.einsum("nij,nj->ni", R_g_imu, gyr)
+        gyr_by_frame[IMU_FRAME[name]] = gyr
         g_here = float(np.linalg.norm(_mean(c.imu.acc_mps2, pre, trim)))
         acc_free[name] = free_acceleration(R_g_imu, c.imu.acc_mps2[i0:i1], g_here)
     R_g_um, R_g_fm = graph.rotation("g", "um"), graph.rotation("g", "fm")
+    omega_imu = {name: np.einsum("nij,nj->ni", graph.rotation("g", IMU_FRAME[name]), gyr_by_frame[IMU_FRAME[name]])
+                 for name in IMUS}
     ua = athlete.upper_arm
     k = (ua.length_m / float(np.linalg.norm(ua.sensor_position_m))) if settings.upper_arm_k_factor else 1.0
     rates = rotation_rates(R_g_um, R_g_fm, omega_imu["upper_arm"], omega_imu["forearm"], k_factor=k)
@@ -222,7 +224,8 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
             warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor was not a clean sagittal "
                             f"flexion (share {al.axis_share:.2f}, axis tilt {al.axis_tilt_deg:.0f}°)")
         alignment[name] = al
-        use_mag = settings.use_magnetometer and imu.mag_ut is not None
+        use_mag = settings.use_magnetometer and imu.mag_ut is not None and \
+            float(np.linalg.norm(_mean(imu.mag_ut, layout.neutral, trim))) > 1.0  # µT: a live magnetometer
         mag_ref = al.R_seg_imu @ _mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
         stills = layout.stills[layout.stills.index(layout.neutral):]
 

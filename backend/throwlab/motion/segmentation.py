@@ -2,9 +2,10 @@
 
 Still detection adapts to the data: a sample is still when, over a centred window, each sensor's
 per-axis standard deviation and the gyro's distance from the session's resting bias are below a threshold of
-``max(absolute floor, noise_factor × noise floor)``; the noise floor is a low percentile of the session's own
-moving deviations (every protocol session is still for a good part of its time). Absolute floors (°/s, g)
-keep a perfectly quiet, quantised sensor from calling every tremor motion. Both IMUs must be still.
+``max(absolute floor, noise_factor × noise floor)``, capped by an absolute ceiling; the noise floor is a low
+percentile of the session's own moving deviations (every protocol session is still for a good part of its
+time). Absolute floors (°/s, g) keep a perfectly quiet, quantised sensor from calling every tremor motion;
+the ceilings keep a session with little still time from calling slow moves still. Both IMUs must be still.
 
 A throw is a motion segment between two still windows, after the alignment trial, whose peak forearm angular
 speed is at least ``max(throw_min_peak_dps, throw_relative_peak × the session's largest segment peak)``:
@@ -31,6 +32,8 @@ class StillSettings:
     window_s: float = 0.2
     gyro_floor_dps: float = 3.0
     acc_floor_g: float = 0.02
+    gyro_ceiling_dps: float = 15.0    # never call faster than this still, however noisy the session
+    acc_ceiling_g: float = 0.1
     noise_factor: float = 5.0
     noise_percentile: float = 5.0
     min_still_s: float = 0.4
@@ -44,8 +47,10 @@ class SegmentationSettings:
     neutral_min_s: float = 2.0            # protocol: ≥ 3 s; detection erodes the edges
     neutral_search_s: float = 30.0        # the neutral stand must start within this time
     neutral_return_deg: float = 15.0      # the still after the reps is back in the neutral posture
+    reps_min_s: float = 3.0               # fallback when it is not: the first still after this much motion
+    reps_axis_share: float = 0.8          # share of the reps' squared rate about one axis
     throw_min_peak_dps: float = 400.0
-    throw_relative_peak: float = 0.3
+    throw_relative_peak: float = 0.15
     window_margin_s: float = 0.25         # a throw window reaches this far into its still windows
 
 
@@ -96,8 +101,10 @@ def still_mask(rec: ArmRecording, s: StillSettings) -> tuple[np.ndarray, float, 
     imus: tuple[ImuRecording, ...] = (rec.upper_arm, rec.forearm)
     gdev = [_moving_dev(i.gyr_rps, w) / DEG for i in imus]
     adev = [_moving_dev(i.acc_mps2, w) / STANDARD_GRAVITY_MPS2 for i in imus]
-    g_thr = max(s.gyro_floor_dps, s.noise_factor * max(np.percentile(g, s.noise_percentile) for g in gdev))
-    a_thr = max(s.acc_floor_g, s.noise_factor * max(np.percentile(a, s.noise_percentile) for a in adev))
+    g_noise = max(np.percentile(g, s.noise_percentile) for g in gdev)
+    a_noise = max(np.percentile(a, s.noise_percentile) for a in adev)
+    g_thr = min(s.gyro_ceiling_dps, max(s.gyro_floor_dps, s.noise_factor * g_noise))
+    a_thr = min(s.acc_ceiling_g, max(s.acc_floor_g, s.noise_factor * a_noise))
     quiet = np.logical_and.reduce([g < g_thr for g in gdev] + [a < a_thr for a in adev])
     mask = quiet.copy()
     if quiet.any():  # a slow steady turn has little spread: also require the rate to be near the bias
@@ -120,6 +127,22 @@ def _unit_mean(x: np.ndarray) -> np.ndarray:
     return m / np.linalg.norm(m)
 
 
+def _looks_like_reps(rec: ArmRecording, reps: Window, neutral: Window, settings: SegmentationSettings) -> bool:
+    """Flexion/extension repetitions: both IMUs turn about one axis (the straight arm is one body), back and
+    forth at least twice, through a real angle."""
+    if reps.n < 2 * rec.upper_arm.fs_hz:
+        return False
+    for imu in (rec.upper_arm, rec.forearm):
+        w = imu.gyr_rps[reps.i0:reps.i1] - imu.gyr_rps[neutral.i0:neutral.i1].mean(axis=0)
+        evals, evecs = np.linalg.eigh(w.T @ w)
+        about = w @ evecs[:, -1]
+        fast = about[np.abs(about) > 0.2 * np.abs(about).max()]
+        reversals = int(np.count_nonzero(np.diff(np.sign(fast)) != 0))
+        if evals[-1] < settings.reps_axis_share * evals.sum() or reversals < 3:
+            return False
+    return True
+
+
 def session_layout(rec: ArmRecording, settings: SegmentationSettings = SegmentationSettings()) -> SessionLayout:
     """Find the neutral stand, the alignment repetitions and every throw. Raises AnalysisError when the
     recording does not follow the protocol, saying what is missing."""
@@ -140,7 +163,10 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
         if all(float(d @ r) > cos_tol for d, r in zip(dirs, ref)):
             back = k
             break
-    if back is None or back == 1 and stills[1].i0 - neutral.i1 < 2 * fs:
+    if back is None:  # the protocol's "then still again" in another posture: the first long-enough pause
+        back = next((k for k, w in enumerate(stills[1:], start=1)
+                     if w.i0 - neutral.i1 >= settings.reps_min_s * fs), None)
+    if back is None or not _looks_like_reps(rec, Window(neutral.i1, stills[back].i0), neutral, settings):
         raise AnalysisError(
             "no alignment repetitions found: after the neutral stand, raise the straight arm forward and "
             "lower it 5 times in the sagittal plane, then stand still in the neutral posture again")
