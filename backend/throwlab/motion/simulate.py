@@ -26,6 +26,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from .chain_timing import positive_lobe
+from .dynamics import ArmMotion, Ball, default_ball_position, joint_loads, kinetics_dict
 from .anthropometry import FOREARM_DEFAULTS, UPPER_ARM_DEFAULTS, Athlete, segment_params
 from .kinematic_chain import chain_state
 from .recording import ArmRecording, ImuRecording
@@ -281,6 +282,9 @@ class SimulationSettings:
     mag: SensorSpec = SensorSpec(range=4900.0, noise_density=0.01, bias_sd=0.0, lsb=0.15)
     mag_field_ut: float = 48.0
     mag_inclination_deg: float = 60.0
+    ball_mass_kg: float = 0.0             # a ball at the hand until release (truth kinetics include it)
+    drop_bursts: int = 0                  # bursts of 1–5 dropped samples at random times (both files)
+    drop_in_acceleration: bool = False    # also drop 3 samples in each throw's acceleration phase
 
 
 @dataclass(frozen=True)
@@ -334,13 +338,41 @@ def _lobe(t_s: np.ndarray, r: np.ndarray) -> dict:
     return {"start_s": lobe.start_s, "end_s": lobe.end_s, "peak_s": lobe.peak_s, "peak_dps": lobe.peak_dps}
 
 
+def _peak(t_s: np.ndarray, x: np.ndarray) -> dict:
+    i = int(np.argmax(x))
+    return {"value": float(x[i]), "time_s": float(t_s[i])}
+
+
+def kinetics_truth(k_right: ArmKinematics, athlete: Athlete, ball_mass_kg: float, release_s: float,
+                   handedness: str) -> dict:
+    """Exact joint loads in the output contract's ``kinetics`` schema, from exact right-arm kinematics
+    (the meanings are those of a right arm for both sides: IR torque about the arm's internal direction)."""
+    right = athlete if handedness == "right" else Athlete(
+        athlete.body_mass_kg, "right",
+        replace(athlete.upper_arm, sensor_position_m=athlete.upper_arm.sensor_position_m * [-1, 1, 1]),
+        replace(athlete.forearm, sensor_position_m=athlete.forearm.sensor_position_m * [-1, 1, 1]))
+    ua, fa = right.upper_arm, right.forearm
+    # exact centre-of-mass accelerations, with the "IMU" placed at each centre of mass (no lever arm)
+    _, a_eb = point_kinematics(k_right.R_g_um, k_right.omega_um_g, k_right.alpha_um_g, k_right.p_shoulder_g,
+                               k_right.a_shoulder_g, ua.r_distal_seg)
+    _, a_cu = point_kinematics(k_right.R_g_um, k_right.omega_um_g, k_right.alpha_um_g, k_right.p_shoulder_g,
+                               k_right.a_shoulder_g, ua.r_com_seg)
+    _, a_cf = point_kinematics(k_right.R_g_fm, k_right.omega_fm_g, k_right.alpha_fm_g, np.zeros(3), a_eb,
+                               fa.r_com_seg)
+    motion = ArmMotion(k_right.R_g_um, k_right.R_g_fm, k_right.omega_um_g, k_right.omega_fm_g,
+                       k_right.alpha_um_g, k_right.alpha_fm_g, a_cu, a_cf)
+    ball = Ball(ball_mass_kg, default_ball_position(fa), k_right.t_s <= release_s)
+    loads = joint_loads(motion, replace(ua, sensor_position_m=ua.r_com_seg),
+                        replace(fa, sensor_position_m=fa.r_com_seg), ball, g_mps2=GRAVITY_MPS2)
+    return kinetics_dict(k_right.t_s, loads)
+
+
 def _truth_throw(index, plan, script, athlete, settings, t_s) -> dict:
     """Truth of one throw on the session samples inside [start − 0.3 s, end + 0.3 s]."""
     i0, i1 = np.searchsorted(t_s, [plan.start_s - 0.3, plan.end_s + 0.3])
     tt = t_s[i0:i1]
-    k = arm_kinematics(script, tt, athlete)
-    if settings.handedness == "left":
-        k = mirror_kinematics(k)
+    k_right = arm_kinematics(script, tt, athlete)
+    k = mirror_kinematics(k_right) if settings.handedness == "left" else k_right
     paths = joint_paths(k, athlete)
     origin = paths.p_shoulder_g[0]
     rates = anatomical_rates_truth(k, settings.handedness)
@@ -349,16 +381,21 @@ def _truth_throw(index, plan, script, athlete, settings, t_s) -> dict:
     if settings.handedness == "left":
         kf = mirror_kinematics(kf)
     fine = anatomical_rates_truth(kf, settings.handedness)
+    timing = {TIMING_NAMES[n]: _lobe(fine_t, fine[n]) for n in ROTATION_NAMES}
+    kinetics = kinetics_truth(k_right, athlete, settings.ball_mass_kg,
+                              timing["upper_arm_internal_rotation"]["peak_s"], settings.handedness)
+    kinetics["peaks"].update({f"{key}_dps": {"value": lobe["peak_dps"], "time_s": lobe["peak_s"]}
+                              for key, lobe in timing.items()})
     return {
         "index": index, "start_s": float(tt[0]), "end_s": float(tt[-1]),
         "motion_start_s": plan.start_s, "motion_end_s": plan.end_s,
         "time_s": tt.tolist(),
         "rotations_dps": {n: rates[n].tolist() for n in ROTATION_NAMES},
-        "timing": {TIMING_NAMES[n]: _lobe(fine_t, fine[n]) for n in ROTATION_NAMES},
+        "timing": timing,
         "trajectory_m": {"shoulder": (paths.p_shoulder_g - origin).tolist(),
                          "elbow": (paths.p_elbow_g - origin).tolist(),
                          "wrist": (paths.p_wrist_g - origin).tolist()},
-        "kinetics": {},
+        "kinetics": kinetics,
         "quality": {"verdict": "ok"},
     }
 

@@ -1,0 +1,77 @@
+"""Data quality of one throw (seed §4.1.3 Note 2, §2.3.4): dropped samples, clipping, the elbow self-check.
+
+- Dropped samples: gaps in the time stamps (an interval longer than ``gap_factor`` × the nominal one). Short
+  gaps are bridged by the core itself — the strapdown's cubic spline and the unequal-interval Simpson
+  integration run on the true time stamps — up to ``max_bridge_s``; longer gaps, or any gap longer than
+  ``max_gap_in_acceleration_s`` inside the acceleration phase (elbow extension start → pronation end, seed
+  §4.2.4), make the throw ``bad``: the seed had to discard such trials.
+- Clipping: a sensor at its range saturates and repeats its full-scale value. Without a configured range, a
+  sample is clipped when its axis sits at that axis's largest magnitude in the recording in a run of at least
+  ``min_clip_run`` samples (a genuine peak is hit once). With a configured range, at ``clip_fraction`` of it.
+  Clipping inside the acceleration phase makes the peaks unreliable (``bad``); elsewhere it warns.
+- The elbow mismatch of eq. 38 before correction: the distance between the elbow placed from the upper-arm IMU
+  and from the forearm IMU, a self-check of the whole chain (alignment, attitude, integration, segment
+  lengths). Above ``mismatch_warn_m`` it warns, above ``mismatch_bad_m`` the paths are not trustworthy.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class QualitySettings:
+    gap_factor: float = 1.5
+    max_bridge_s: float = 0.05
+    max_gap_in_acceleration_s: float = 0.005
+    min_clip_run: int = 2
+    clip_fraction: float = 0.995
+    gyro_range_dps: float | None = None      # None: detect from the data
+    acc_range_g: float | None = None
+    mismatch_warn_m: float = 0.10
+    mismatch_bad_m: float = 0.25
+
+
+@dataclass(frozen=True)
+class Gap:
+    start_s: float
+    duration_s: float
+    missing: int
+
+
+def find_gaps(t_s: np.ndarray, dt_nominal_s: float, gap_factor: float) -> tuple[Gap, ...]:
+    """Gaps in the time stamps (N,): intervals longer than ``gap_factor × dt_nominal_s``."""
+    dt = np.diff(t_s)
+    idx = np.flatnonzero(dt > gap_factor * dt_nominal_s)
+    return tuple(Gap(float(t_s[i]), float(dt[i]), int(round(dt[i] / dt_nominal_s)) - 1) for i in idx)
+
+
+def clipped_mask(x: np.ndarray, full_scale: float | None, min_run: int, clip_fraction: float) -> np.ndarray:
+    """(N,) True where any axis of ``x`` (N, 3) is at full scale (see module docstring).
+
+    full_scale: the sensor's range in x's units, or None to detect it as a repeated per-axis extreme.
+    """
+    a = np.abs(x)
+    if full_scale is not None:
+        return (a >= clip_fraction * full_scale).any(axis=1)
+    peak = a.max(axis=0)
+    at_peak = a >= peak * (1.0 - 1e-9)
+    mask = np.zeros(x.shape[0], dtype=bool)
+    for k in range(x.shape[1]):  # three axes, not samples
+        col = at_peak[:, k]
+        if peak[k] == 0 or col.sum() < min_run:
+            continue
+        d = np.diff(np.concatenate([[0], col.view(np.int8), [0]]))
+        starts, ends = np.flatnonzero(d == 1), np.flatnonzero(d == -1)
+        for s, e in zip(starts, ends):
+            if e - s >= min_run:
+                mask[s:e] = True
+    return mask
+
+
+def runs_s(t_s: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
+    """[(start_s, end_s)] of the True runs of ``mask`` on ``t_s``."""
+    d = np.diff(np.concatenate([[0], mask.view(np.int8), [0]]))
+    return [(float(t_s[s]), float(t_s[e - 1])) for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
