@@ -52,21 +52,21 @@ def _summary(res) -> str:
              f"{res.handedness}-handed"]
     for w in res.warnings:
         lines.append(f"  warning: {w}")
-    head = f"{'#':>3} {'start s':>9} {'end s':>9} {'IR °/s':>8} {'ext °/s':>8} {'pron °/s':>8}  " \
-           f"{'chain (ms after elbow ext. starts)':<36} quality"
-    lines.append(head)
+    lines.append(f"{'#':>3} {'start s':>9} {'end s':>9} {'IR °/s':>7} {'ext °/s':>7} {'pron °/s':>8} "
+                 f"{'varus N·m':>9} {'sh. IR N·m':>10}  {'chain ms (EXT=0)':<18} quality")
     for th in res.throws:
         tm = th.timing
-        peak = lambda k: f"{tm[k].peak_dps:8.0f}" if tm[k] else f"{'—':>8}"  # noqa: E731
+        peak = lambda k: f"{tm[k].peak_dps:.0f}" if tm[k] else "—"  # noqa: E731
         t0 = tm["elbow_extension"].start_s if tm["elbow_extension"] else th.start_s
-        order = " ".join(f"{lbl} {1000 * (tm[k].start_s - t0):+.0f}" for lbl, k in (
-            ("EXT", "elbow_extension"), ("IR", "upper_arm_internal_rotation"), ("PRO", "forearm_pronation"))
-            if tm[k])
+        order = " ".join(f"{lbl}{1000 * (tm[k].start_s - t0):+.0f}" for lbl, k in (
+            ("IR", "upper_arm_internal_rotation"), ("PRO", "forearm_pronation")) if tm[k])
         q = th.quality
-        lines.append(f"{th.index:>3} {th.start_s:9.3f} {th.end_s:9.3f} {peak('upper_arm_internal_rotation')} "
-                     f"{peak('elbow_extension')} {peak('forearm_pronation')}  {order:<36} {q.verdict}")
+        lines.append(f"{th.index:>3} {th.start_s:9.3f} {th.end_s:9.3f} {peak('upper_arm_internal_rotation'):>7} "
+                     f"{peak('elbow_extension'):>7} {peak('forearm_pronation'):>8} "
+                     f"{th.peaks['elbow_varus_torque_nm'].value:9.1f} "
+                     f"{th.peaks['shoulder_internal_rotation_torque_nm'].value:10.1f}  {order:<18} {q.verdict}")
         for r in q.reasons:
-            lines.append(f"      {r}")
+            lines.append(f"      {q.verdict if q.verdict == 'bad' else 'note'}: {r}")
     return "\n".join(lines)
 
 
@@ -88,12 +88,17 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     defaults = AnalysisSettings()
     settings = replace(defaults, elbow_weight=args.elbow_weight, upper_arm_k_factor=args.seed_k_factor,
                        use_magnetometer=not args.ignore_magnetometer,
+                       seed_simplified_dynamics=args.seed_simplified_dynamics,
                        segmentation=replace(defaults.segmentation, throw_min_peak_dps=args.min_throw_peak))
     progress = Progress(sys.stderr.isatty() and not args.quiet)
     try:
         bundle = load_bundle(args.bundle)
         for w in bundle.warnings:
             print(f"throwlab: warning: {w}", file=sys.stderr)
+        ball = bundle.ball_mass_kg if args.ball_mass is None else args.ball_mass
+        if not 0 <= ball <= 1:
+            raise InputError("--ball-mass", f"{ball:g} kg: choose a mass from 0 to 1 kg")
+        settings = replace(settings, ball_mass_kg=ball)
         result = analyze_session(bundle.recording, bundle.athlete, settings, progress=progress)
     except InputError as e:
         progress.done()
@@ -120,10 +125,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return _fail(f"--fs {args.fs:g}: choose a sample rate from 50 to 4000 Hz")
     if args.throws < 0:
         return _fail("--throws must be 0 or more")
+    if not 0 <= args.ball_mass <= 1:
+        return _fail(f"--ball-mass {args.ball_mass:g}: choose a mass from 0 to 1 kg")
     sim = simulate_session(SimulationSettings(fs_hz=args.fs, n_throws=args.throws, seed=args.seed,
                                               handedness="left" if args.left else "right",
-                                              with_mag=not args.no_mag))
-    write_bundle(args.out, sim.recording, sim.athlete,
+                                              with_mag=not args.no_mag, ball_mass_kg=args.ball_mass,
+                                              drop_bursts=args.drop_bursts))
+    write_bundle(args.out, sim.recording, sim.athlete, ball_mass_kg=args.ball_mass,
                  extra_files={"truth.json": json.dumps(sim.truth, separators=(",", ":"))})
     n = sim.recording.upper_arm.n_samples
     print(f"simulated {args.throws} throw(s), {n / args.fs:.1f} s at {args.fs:g} Hz → {args.out}")
@@ -148,6 +156,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="weight of the upper-arm estimate in the elbow constraint, seed eq. 38 (default 0.5)")
     a.add_argument("--seed-k-factor", action="store_true",
                    help="scale the upper-arm long-axis rate by the seed's eq. 43 factor (default: rigid body)")
+    a.add_argument("--ball-mass", type=float, default=None, metavar="KG",
+                   help="mass of the ball held until release (default: session.json's ball_mass_kg, else none)")
+    a.add_argument("--seed-simplified-dynamics", action="store_true",
+                   help="the seed's joint torques (eqs 66/68, joint acceleration ignored) instead of Newton–Euler")
     a.add_argument("--min-throw-peak", type=float, default=400.0, metavar="DPS",
                    help="slowest forearm peak angular speed that counts as a throw, °/s (default 400)")
     a.set_defaults(func=cmd_analyze)
@@ -160,6 +172,10 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--fs", type=float, default=1000.0, help="sample rate in Hz (default 1000)")
     s.add_argument("--left", action="store_true", help="a left-handed thrower")
     s.add_argument("--no-mag", action="store_true", help="sensors without magnetometer")
+    s.add_argument("--ball-mass", type=float, default=0.0, metavar="KG",
+                   help="the thrower holds a ball of this mass until release (a baseball: 0.145; default none)")
+    s.add_argument("--drop-bursts", type=int, default=0, metavar="N",
+                   help="lose N short bursts of samples, as a radio link does (default 0)")
     s.set_defaults(func=cmd_simulate)
     return p
 

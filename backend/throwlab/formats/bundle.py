@@ -62,6 +62,7 @@ class SessionBundle:
         raw_files: every file of the bundle, byte for byte, keyed by its name inside the bundle (POSIX
             separators, relative to the bundle root, i.e. without the zip's top-level folder).
         warnings: things that were accepted but look wrong (e.g. unknown keys in session.json).
+        ball_mass_kg: session.json's top-level ``ball_mass_kg`` (0–1 kg; 0 = no ball, the default).
     """
 
     recording: ArmRecording
@@ -69,6 +70,7 @@ class SessionBundle:
     source: str
     raw_files: dict[str, bytes]
     warnings: tuple[str, ...]
+    ball_mass_kg: float = 0.0
 
 
 # ----------------------------------------------------------------------------------------------- loading
@@ -108,14 +110,16 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
 
     if SESSION_FILE in files:
         athlete, warnings = parse_session_json(files[SESSION_FILE])
+        ball_mass_kg = parse_ball_mass(files[SESSION_FILE])
     else:
-        athlete, warnings = Athlete(), []
+        athlete, warnings, ball_mass_kg = Athlete(), [], 0.0
     return SessionBundle(
         recording=ArmRecording(upper_arm=upper, forearm=fore),
         athlete=athlete,
         source=source,
         raw_files=files,
         warnings=tuple(warnings),
+        ball_mass_kg=ball_mass_kg,
     )
 
 
@@ -226,12 +230,20 @@ def parse_session_json(content: bytes) -> tuple[Athlete, list[str]]:
     if not isinstance(doc, dict):
         raise InputError(SESSION_FILE, f'must be a JSON object like {{"athlete": {{...}}}}, not '
                                        f"{_json_type(doc)}")
-    _warn_unknown(doc, ("athlete",), "", warnings)
+    _warn_unknown(doc, ("athlete", "ball_mass_kg"), "", warnings)
     athlete_obj = doc.get("athlete")
     if athlete_obj is None:
         return Athlete(), warnings
     athlete, more = athlete_from_json(athlete_obj)
     return athlete, warnings + more
+
+
+def parse_ball_mass(content: bytes) -> float:
+    """session.json's optional top-level ``ball_mass_kg`` (a baseball: 0.145), 0 when absent. Call after
+    :func:`parse_session_json` has validated the file as JSON."""
+    doc = json.loads(content.decode("utf-8-sig"))
+    v = _number(doc, "ball_mass_kg", "", SESSION_FILE, (0.0, 1.0), "kg") if isinstance(doc, dict) else None
+    return 0.0 if v is None else v
 
 
 def athlete_from_json(obj: Any, file: str = SESSION_FILE, path: str = "athlete") -> tuple[Athlete, list[str]]:
@@ -321,7 +333,7 @@ def _number(obj: dict, key: str, path: str, file: str, bounds: tuple[float, floa
     ``bounds = (lo, hi)`` is inclusive, except ``(0.0, None)``, which means strictly positive.
     """
     v = obj.get(key)
-    field = f"{path}.{key}"
+    field = f"{path}.{key}" if path else key
     if v is None:
         return None
     if not _is_number(v):
@@ -341,7 +353,7 @@ def _number(obj: dict, key: str, path: str, file: str, bounds: tuple[float, floa
 def _vector(obj: dict, key: str, path: str, file: str, positive: bool) -> np.ndarray | None:
     """The 3-number list at ``obj[key]`` as a (3,) float array, or None when absent or null."""
     v = obj.get(key)
-    field = f"{path}.{key}"
+    field = f"{path}.{key}" if path else key
     if v is None:
         return None
     what = "3 positive numbers" if positive else "3 numbers [x, y, z]"
@@ -405,7 +417,7 @@ def athlete_to_json(athlete: Athlete) -> dict:
 
 
 def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athlete | None = None,
-                 extra_files: dict[str, bytes | str] | None = None) -> None:
+                 extra_files: dict[str, bytes | str] | None = None, ball_mass_kg: float = 0.0) -> None:
     """Write a session bundle: a ``.zip`` when ``path`` ends with ``.zip``, otherwise a folder.
 
     Args:
@@ -413,6 +425,7 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athl
             overwritten, others left alone).
         recording: written as ``upper_arm.csv`` and ``forearm.csv`` (see ``format_xio_csv``).
         athlete: written as ``session.json`` (``{"athlete": athlete_to_json(athlete)}``) when given.
+        ball_mass_kg: written into ``session.json`` beside the athlete when > 0.
         extra_files: further files by name inside the bundle (POSIX relative paths); str is written as
             UTF-8. May hold ``session.json`` only when ``athlete`` is None.
 
@@ -431,7 +444,8 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athl
             athlete_from_json(obj)
         except InputError as exc:
             raise ValueError(f"this athlete could not be loaded back: {exc}") from None
-        files[SESSION_FILE] = (json.dumps({"athlete": obj}, indent=2) + "\n").encode("utf-8")
+        doc = {"athlete": obj, **({"ball_mass_kg": ball_mass_kg} if ball_mass_kg > 0 else {})}
+        files[SESSION_FILE] = (json.dumps(doc, indent=2) + "\n").encode("utf-8")
     for name, content in (extra_files or {}).items():
         pure = PurePosixPath(name)
         if not name or pure.is_absolute() or ".." in pure.parts or "\\" in name:

@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..motion.dynamics import load_series
 from ..motion.results import SessionResult, ThrowResult
 
 ROTATION_KEYS = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow_fx_es_dps",
@@ -21,6 +22,20 @@ ROTATION_KEYS = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow
 
 def _r(x: np.ndarray, decimals: int) -> list:
     return np.round(np.asarray(x, dtype=float), decimals).tolist()
+
+
+def kinetics_to_dict(th: ThrowResult) -> dict:
+    """The contract's ``kinetics``: six series on ``time_s`` (magnitudes in N and N·m, the varus and
+    internal-rotation torques signed), ``peaks`` (value and time of each maximum, and of each rotation rate),
+    and the global-frame vectors the 3-D view draws as arrows."""
+    L = th.loads
+    out: dict = {k: _r(v, 3) for k, v in load_series(L).items()}
+    out["peaks"] = {k: {"value": round(p.value, 3), "time_s": round(p.time_s, 6)} for k, p in th.peaks.items()}
+    out["vectors_g"] = {"elbow_force_n": _r(L.elbow_force_g_n, 2), "elbow_torque_nm": _r(L.elbow_torque_g_nm, 3),
+                        "shoulder_force_n": _r(L.shoulder_force_g_n, 2),
+                        "shoulder_torque_nm": _r(L.shoulder_torque_g_nm, 3)}
+    out["release_s"] = None if th.release_s is None else round(th.release_s, 6)
+    return out
 
 
 def throw_to_dict(th: ThrowResult) -> dict:
@@ -45,10 +60,16 @@ def throw_to_dict(th: ThrowResult) -> dict:
             "forearm_imu": _r(th.path.p_imu_fm_g, 5),
         },
         "peak_forearm_speed_dps": round(th.peak_forearm_speed_dps, 3),
-        "kinetics": {},
+        "kinetics": kinetics_to_dict(th),
         "quality": {
             "verdict": q.verdict, "reasons": list(q.reasons), "dropped_samples": q.dropped_samples,
-            "max_gap_s": round(q.max_gap_s, 6), "elbow_mismatch_rms_m": round(q.elbow_mismatch_rms_m, 5),
+            "max_gap_s": round(q.max_gap_s, 6),
+            "gaps_s": [[round(a, 6), round(d, 6)] for a, d in q.gaps_s],
+            "dropped_in_acceleration": q.dropped_in_acceleration,
+            "clipped_s": {k: [[round(a, 6), round(b, 6)] for a, b in runs] for k, runs in q.clipped_runs_s.items()},
+            "acceleration_phase_s": None if q.acceleration_phase_s is None else
+            [round(q.acceleration_phase_s[0], 6), round(q.acceleration_phase_s[1], 6)],
+            "elbow_mismatch_rms_m": round(q.elbow_mismatch_rms_m, 5),
             "elbow_mismatch_max_m": round(q.elbow_mismatch_max_m, 5), "heading_source": q.heading_source,
         },
     }

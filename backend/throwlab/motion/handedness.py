@@ -12,8 +12,11 @@ world then has a fixed, mirrored field, which is all the heading reference needs
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
+from .anthropometry import Athlete
 from .recording import ArmRecording, ImuRecording
 
 MIRROR = np.diag([-1.0, 1.0, 1.0])
@@ -39,3 +42,11 @@ def mirror_points(p: np.ndarray) -> np.ndarray:
 def mirror_rotation(R: np.ndarray) -> np.ndarray:
     """(…, 3, 3) rotation between mirrored frames, ``M R M``."""
     return MIRROR @ R @ MIRROR
+
+
+def mirror_athlete(athlete: Athlete) -> Athlete:
+    """The athlete's segments seen in the mirrored (right-arm) data: sensor positions reflected. Principal
+    inertias about the segment axes are unchanged by the reflection."""
+    return replace(athlete,
+                   upper_arm=replace(athlete.upper_arm, sensor_position_m=mirror_points(athlete.upper_arm.sensor_position_m)),
+                   forearm=replace(athlete.forearm, sensor_position_m=mirror_points(athlete.forearm.sensor_position_m)))

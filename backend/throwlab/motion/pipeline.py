@@ -17,11 +17,14 @@ from .alignment import Alignment, align_imu
 from .anthropometry import Athlete
 from .attitude import strapdown, triad
 from .chain_timing import positive_lobe
+from .dynamics import ArmMotion, Ball, JointLoads, default_ball_position, joint_loads, load_series
 from .errors import AnalysisError
+from .filters import SwitchableFilterSettings, switchable_lowpass
 from .frames import FrameGraph
-from .handedness import mirror_arm, mirror_points, mirror_rotation
-from .recording import ArmRecording, ImuRecording
-from .results import TIMING_KEYS, SessionResult, ThrowQuality, ThrowResult
+from .handedness import mirror_arm, mirror_athlete, mirror_points, mirror_rotation
+from .quality import QualitySettings, clipped_mask, find_gaps, runs_s
+from .recording import STANDARD_GRAVITY_MPS2, ArmRecording, ImuRecording
+from .results import TIMING_KEYS, Peak, SessionResult, ThrowQuality, ThrowResult
 from .rotations import rotation_rates
 from .segmentation import SegmentationSettings, SessionLayout, Window, session_layout
 from .trajectory import ArmPath, arm_path, free_acceleration
@@ -42,6 +45,8 @@ class AnalysisSettings:
     use_magnetometer: take the heading from the magnetometer when it is consistent with the alignment
     reading (dip within mag_dip_tolerance_deg, field strength within mag_norm_tolerance); otherwise the
     heading is propagated by the gyroscope from the alignment posture.
+    ball_mass_kg: 0 = no ball; release is taken at the peak of upper-arm internal rotation (ball release
+    coincides with it within a few ms in pitching: Fleisig et al. 1995).
     """
 
     segmentation: SegmentationSettings = field(default_factory=SegmentationSettings)
@@ -52,7 +57,10 @@ class AnalysisSettings:
     mag_dip_tolerance_deg: float = 5.0
     mag_norm_tolerance: float = 0.15
     min_sample_rate_hz: float = 50.0
-    gap_factor: float = 1.5          # an interval longer than this × the nominal one is a gap
+    filter: SwitchableFilterSettings = field(default_factory=SwitchableFilterSettings)
+    quality: QualitySettings = field(default_factory=QualitySettings)
+    ball_mass_kg: float = 0.0        # a ball at the hand until release (the peak of internal rotation)
+    seed_simplified_dynamics: bool = False  # the seed's eqs 66/68 instead of full Newton–Euler
 
 
 def _interior(w: Window, trim: int) -> slice:
@@ -122,73 +130,173 @@ def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings,
     return R, "gyroscope", warning
 
 
-def _gaps(t_s: np.ndarray, dt_nominal: float, factor: float) -> tuple[int, float]:
-    dt = np.diff(t_s)
-    big = dt > factor * dt_nominal
-    missing = int(np.round(dt[big] / dt_nominal).sum() - big.sum())
-    return missing, float(dt.max(initial=0.0))
+@dataclass(frozen=True)
+class _ThrowKinematics:
+    """Attitudes and rates of one throw window (right-arm data)."""
+
+    t: np.ndarray
+    R_g_imu: dict[str, np.ndarray]
+    gyr_imu: dict[str, np.ndarray]        # bias-corrected body rates, rad/s
+    acc_free_g: dict[str, np.ndarray]     # IMU accelerations, gravity removed, m/s²
+    g_mps2: float
+    R_g_um: np.ndarray
+    R_g_fm: np.ndarray
+    omega_g: dict[str, np.ndarray]
+    heading_source: str
+    warnings: tuple[str, ...]
 
 
-def _analyze_throw(index: int, layout: SessionLayout, j: int, ctx: dict[str, _ImuContext],
+def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0: int, i1: int,
+                      settings: AnalysisSettings, trim: int) -> _ThrowKinematics:
+    """Initial attitude → strapdown → the frames graph (seed Fig. 17) for one throw window."""
+    t = ctx["upper_arm"].imu.t_s[i0:i1]
+    graph = FrameGraph()
+    gyr, acc_free, g_here, warnings, sources = {}, {}, [], [], set()
+    for name in IMUS:
+        c = ctx[name]
+        gyr[name] = c.imu.gyr_rps[i0:i1] - _bias_series(c.imu, pre, post, i0, i1, trim)
+        R0, source, warning = _initial_attitude(c, pre, settings, trim)
+        sources.add(source)
+        if warning:
+            warnings.append(f"{name.replace('_', ' ')} {warning}")
+        graph.add_transform("g", IMU_FRAME[name], strapdown(t, gyr[name], R0))
+        graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], c.alignment.R_seg_imu)
+        g_here.append(float(np.linalg.norm(_mean(c.imu.acc_mps2, pre, trim))))
+    R_g_imu = {name: graph.rotation("g", IMU_FRAME[name]) for name in IMUS}
+    for name, g in zip(IMUS, g_here):
+        acc_free[name] = free_acceleration(R_g_imu[name], ctx[name].imu.acc_mps2[i0:i1], g)
+    return _ThrowKinematics(
+        t=t, R_g_imu=R_g_imu, gyr_imu=gyr, acc_free_g=acc_free, g_mps2=float(np.mean(g_here)),
+        R_g_um=graph.rotation("g", "um"), R_g_fm=graph.rotation("g", "fm"),
+        omega_g={name: np.einsum("nij,nj->ni", R_g_imu[name], gyr[name]) for name in IMUS},
+        heading_source="magnetometer" if sources == {"magnetometer"} else "gyroscope", warnings=tuple(warnings))
+
+
+def _angular_acceleration(t: np.ndarray, gyr_imu: np.ndarray, R_g_imu: np.ndarray, fs: float,
+                          settings: AnalysisSettings) -> np.ndarray:
+    """(N, 3) α in the global frame: the switchable-filtered body rate differentiated (seed ch. 6), then
+    rotated: ``α_g = R_g_imu · d/dt ω_imu`` (the body-frame derivative; ω × ω = 0)."""
+    smooth = switchable_lowpass(gyr_imu, fs, settings.filter).filtered
+    return np.einsum("nij,nj->ni", R_g_imu, np.gradient(smooth, t, axis=0))
+
+
+def _throw_loads(kin: _ThrowKinematics, athlete: Athlete, release_s: float | None, fs: float,
+                 settings: AnalysisSettings) -> JointLoads:
+    alpha = {n: _angular_acceleration(kin.t, kin.gyr_imu[n], kin.R_g_imu[n], fs, settings) for n in IMUS}
+    motion = ArmMotion(kin.R_g_um, kin.R_g_fm, kin.omega_g["upper_arm"], kin.omega_g["forearm"],
+                       alpha["upper_arm"], alpha["forearm"], kin.acc_free_g["upper_arm"], kin.acc_free_g["forearm"])
+    ball = None
+    if settings.ball_mass_kg > 0:
+        held = kin.t <= (release_s if release_s is not None else kin.t[-1])
+        ball = Ball(settings.ball_mass_kg, default_ball_position(athlete.forearm), held)
+    return joint_loads(motion, athlete.upper_arm, athlete.forearm, ball,
+                       seed_simplified=settings.seed_simplified_dynamics, g_mps2=kin.g_mps2)
+
+
+def _throw_quality(t: np.ndarray, fs: float, timing: dict, clipped: dict[str, np.ndarray], mismatch: np.ndarray,
+                   heading_source: str, warnings: tuple[str, ...], q: QualitySettings) -> ThrowQuality:
+    """Dropped samples, clipping and the elbow self-check → ok / warn / bad with reasons (module quality)."""
+    warn, bad = list(warnings), []
+    ext, pro = timing["elbow_extension"], timing["forearm_pronation"]
+    accel = (ext.start_s, pro.end_s) if ext and pro and pro.end_s > ext.start_s else None
+    in_accel = (lambda a, b: accel is not None and a <= accel[1] and b >= accel[0])  # noqa: E731
+    gaps = find_gaps(t, 1.0 / fs, q.gap_factor)
+    dropped = sum(g.missing for g in gaps)
+    gaps_in_accel = [g for g in gaps if in_accel(g.start_s, g.start_s + g.duration_s)]
+    if any(g.duration_s > q.max_bridge_s for g in gaps):
+        bad.append(f"a gap of {max(g.duration_s for g in gaps) * 1000:.0f} ms in the data is too long to bridge")
+    if any(g.duration_s > q.max_gap_in_acceleration_s for g in gaps_in_accel):
+        bad.append(f"{sum(g.missing for g in gaps_in_accel)} samples missing in the acceleration phase: peaks "
+                   "and loads are not reliable")
+    elif dropped:
+        warn.append(f"{dropped} samples missing (longest gap {max(g.duration_s for g in gaps) * 1000:.0f} ms), "
+                    "bridged")
+    clipped_runs = {}
+    for name, mask in clipped.items():
+        runs = runs_s(t, mask)
+        if not runs:
+            continue
+        clipped_runs[name] = tuple(runs)
+        what = name.replace("_", " ")
+        if any(in_accel(a, b) for a, b in runs):
+            bad.append(f"{what} at its range for {int(mask.sum())} samples in the acceleration phase: the true "
+                       "peaks were higher than measured")
+        else:
+            warn.append(f"{what} at its range for {int(mask.sum())} samples")
+    for key, lobe in timing.items():
+        if lobe is None:
+            warn.append(f"no {key.replace('_', ' ')} found in the throw")
+    mm = float(mismatch.max())
+    if mm > q.mismatch_bad_m:
+        bad.append(f"the two sensors disagree on the elbow position by up to {mm * 100:.0f} cm: check the "
+                   "sensor placement and segment lengths")
+    elif mm > q.mismatch_warn_m:
+        warn.append(f"the two sensors disagree on the elbow position by up to {mm * 100:.0f} cm")
+    return ThrowQuality(
+        verdict="bad" if bad else "warn" if warn else "ok", reasons=tuple(bad + warn), dropped_samples=dropped,
+        max_gap_s=float(np.diff(t).max(initial=0.0)), gaps_s=tuple((g.start_s, g.duration_s) for g in gaps),
+        dropped_in_acceleration=bool(gaps_in_accel), clipped_runs_s=clipped_runs,
+        acceleration_phase_s=accel, elbow_mismatch_rms_m=float(np.sqrt(np.mean(mismatch**2))),
+        elbow_mismatch_max_m=mm, heading_source=heading_source)
+
+
+def _peaks(t: np.ndarray, loads: JointLoads, timing: dict) -> dict[str, Peak]:
+    out = {}
+    for key, v in load_series(loads).items():
+        i = int(np.argmax(v))
+        out[key] = Peak(float(v[i]), float(t[i]))
+    for key, lobe in timing.items():
+        if lobe is not None:
+            out[f"{key}_dps"] = Peak(lobe.peak_dps, lobe.peak_s)
+    return out
+
+
+def _mirror_loads(L: JointLoads) -> JointLoads:
+    """Back to the left arm's world: forces are polar vectors, torques axial; the signed components keep
+    their anatomical meaning (they were computed in the right-arm data)."""
+    return JointLoads(mirror_points(L.elbow_force_g_n), -mirror_points(L.elbow_torque_g_nm),
+                      mirror_points(L.shoulder_force_g_n), -mirror_points(L.shoulder_torque_g_nm),
+                      L.elbow_varus_torque_nm, L.shoulder_internal_rotation_torque_nm)
+
+
+def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], clipped: dict[str, np.ndarray],
                    athlete: Athlete, settings: AnalysisSettings, fs: float, mirrored: bool) -> ThrowResult:
+    """One throw, in right-arm data (``athlete`` already mirrored for a left arm); outputs mirrored back."""
     pre, post = layout.before[j], layout.after[j]
     margin = int(round(settings.segmentation.window_margin_s * fs))
     trim = int(round(settings.still_trim_s * fs))
     i0 = max(pre.i1 - margin, pre.i0 + pre.n // 2)
     i1 = min(post.i0 + margin, post.i0 + post.n // 2)
-    t = ctx["upper_arm"].imu.t_s[i0:i1]
-    graph = FrameGraph()
-    gyr_by_frame, acc_free, reasons, sources = {}, {}, [], set()
-    for name in IMUS:
-        c = ctx[name]
-        gyr = c.imu.gyr_rps[i0:i1] - _bias_series(c.imu, pre, post, i0, i1, trim)
-        R0, source, warning = _initial_attitude(c, pre, settings, trim)
-        sources.add(source)
-        if warning:
-            reasons.append(f"{name.replace('_', ' ')} {warning}")
-        R_g_imu = strapdown(t, gyr, R0)
-        graph.add_transform("g", IMU_FRAME[name], R_g_imu)
-        graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], c.alignment.R_seg_imu)
-        gyr_by_frame[IMU_FRAME[name]] = gyr
-        g_here = float(np.linalg.norm(_mean(c.imu.acc_mps2, pre, trim)))
-        acc_free[name] = free_acceleration(R_g_imu, c.imu.acc_mps2[i0:i1], g_here)
-    R_g_um, R_g_fm = graph.rotation("g", "um"), graph.rotation("g", "fm")
-    omega_imu = {name: np.einsum("nij,nj->ni", graph.rotation("g", IMU_FRAME[name]), gyr_by_frame[IMU_FRAME[name]])
-                 for name in IMUS}
-    ua = athlete.upper_arm
+    kin = _throw_kinematics(ctx, pre, post, i0, i1, settings, trim)
+    t = kin.t
+    ua, fa = athlete.upper_arm, athlete.forearm
     k = (ua.length_m / float(np.linalg.norm(ua.sensor_position_m))) if settings.upper_arm_k_factor else 1.0
-    rates = rotation_rates(R_g_um, R_g_fm, omega_imu["upper_arm"], omega_imu["forearm"], k_factor=k)
+    rates = rotation_rates(kin.R_g_um, kin.R_g_fm, kin.omega_g["upper_arm"], kin.omega_g["forearm"], k_factor=k)
     series = (rates.upper_arm_in_ex_dps, rates.elbow_fx_es_dps, rates.forearm_pn_sn_dps)
     timing = {key: positive_lobe(t, s) for key, s in zip(TIMING_KEYS, series)}
-    r_um, r_fm = ua.sensor_position_m, athlete.forearm.sensor_position_m
-    if mirrored:  # the athlete's sensor positions are in the left arm's frames; the data are mirrored
-        r_um, r_fm = mirror_points(r_um), mirror_points(r_fm)
-    path = arm_path(t, R_g_um, R_g_fm, acc_free["upper_arm"], acc_free["forearm"], r_um, r_fm,
-                    ua.length_m, athlete.forearm.length_m, settings.elbow_weight)
-    omega_um, omega_fm = omega_imu["upper_arm"], omega_imu["forearm"]
+    ir = timing["upper_arm_internal_rotation"]
+    release_s = ir.peak_s if ir is not None else None
+    loads = _throw_loads(kin, athlete, release_s, fs, settings)
+    path = arm_path(t, kin.R_g_um, kin.R_g_fm, kin.acc_free_g["upper_arm"], kin.acc_free_g["forearm"],
+                    ua.sensor_position_m, fa.sensor_position_m, ua.length_m, fa.length_m, settings.elbow_weight)
+    quality = _throw_quality(t, fs, timing, {n: m[i0:i1] for n, m in clipped.items()}, path.elbow_mismatch_m,
+                             kin.heading_source, kin.warnings, settings.quality)
+    R_g_um, R_g_fm = kin.R_g_um, kin.R_g_fm
+    omega_um, omega_fm = kin.omega_g["upper_arm"], kin.omega_g["forearm"]
     if mirrored:
         path = ArmPath(*(mirror_points(getattr(path, f)) for f in
                          ("p_shoulder_g", "p_elbow_g", "p_wrist_g", "p_imu_um_g", "p_imu_fm_g")),
                        path.elbow_mismatch_m)
         R_g_um, R_g_fm = mirror_rotation(R_g_um), mirror_rotation(R_g_fm)
         omega_um, omega_fm = -mirror_points(omega_um), -mirror_points(omega_fm)
-    dropped, max_gap = _gaps(t, 1.0 / fs, settings.gap_factor)
-    if dropped:
-        reasons.append(f"{dropped} samples missing in the throw (longest gap {max_gap * 1000:.0f} ms)")
-    for key, lobe in timing.items():
-        if lobe is None:
-            reasons.append(f"no {key.replace('_', ' ')} found in the throw")
-    mismatch = path.elbow_mismatch_m
+        loads_out = _mirror_loads(loads)
+    else:
+        loads_out = loads
     return ThrowResult(
-        index=index, start_s=float(t[0]), end_s=float(t[-1]), t_s=t, rates=rates, timing=timing, path=path,
+        index=j, start_s=float(t[0]), end_s=float(t[-1]), t_s=t, rates=rates, timing=timing, path=path,
         R_g_um=R_g_um, R_g_fm=R_g_fm, omega_um_g=omega_um, omega_fm_g=omega_fm,
-        peak_forearm_speed_dps=layout.peaks_dps[j],
-        quality=ThrowQuality(
-            verdict="warn" if reasons else "ok", reasons=tuple(reasons), dropped_samples=dropped,
-            max_gap_s=max_gap, elbow_mismatch_rms_m=float(np.sqrt(np.mean(mismatch**2))),
-            elbow_mismatch_max_m=float(mismatch.max()),
-            heading_source="magnetometer" if sources == {"magnetometer"} else "gyroscope"),
-    )
+        peak_forearm_speed_dps=layout.peaks_dps[j], loads=loads_out, peaks=_peaks(t, loads, timing),
+        release_s=release_s, quality=quality)
 
 
 def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
@@ -207,6 +315,7 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
                             f"(at least {settings.min_sample_rate_hz:.0f} Hz)")
     mirrored = athlete.handedness == "left"
     rec = mirror_arm(recording) if mirrored else recording
+    body = mirror_athlete(athlete) if mirrored else athlete
     report("finding still periods and throws", 0.0)
     layout = session_layout(rec, settings.segmentation)
     trim = int(round(settings.still_trim_s * fs))
@@ -237,10 +346,16 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if not layout.throws:
         warnings.append("no throws found: a throw starts from at least 1 s standing still and is much faster "
                         "than the moves between postures")
+    q = settings.quality
+    gyro_fs = None if q.gyro_range_dps is None else np.radians(q.gyro_range_dps)
+    acc_fs = None if q.acc_range_g is None else q.acc_range_g * STANDARD_GRAVITY_MPS2
+    clipped = {f"{name}_{kind}": clipped_mask(x, full_scale, q.min_clip_run, q.clip_fraction)
+               for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))
+               for kind, x, full_scale in (("gyroscope", imu.gyr_rps, gyro_fs), ("accelerometer", imu.acc_mps2, acc_fs))}
     throws = []
     for j in range(len(layout.throws)):
         report(f"throw {j + 1} of {len(layout.throws)}", 0.2 + 0.8 * j / len(layout.throws))
-        throws.append(_analyze_throw(j, layout, j, ctx, athlete, settings, fs, mirrored))
+        throws.append(_analyze_throw(layout, j, ctx, clipped, body, settings, fs, mirrored))
     report("done", 1.0)
     t = recording.t_s
     if mirrored:

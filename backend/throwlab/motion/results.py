@@ -8,6 +8,7 @@ import numpy as np
 
 from .alignment import Alignment
 from .chain_timing import Lobe
+from .dynamics import JointLoads
 from .rotations import RotationRates
 from .trajectory import ArmPath
 
@@ -16,15 +17,28 @@ TIMING_KEYS = ("upper_arm_internal_rotation", "elbow_extension", "forearm_pronat
 
 @dataclass(frozen=True)
 class ThrowQuality:
-    """Data-quality verdict of one throw: ``ok`` / ``warn`` / ``bad`` with reasons a coach can read."""
+    """Data-quality verdict of one throw: ``ok`` / ``warn`` / ``bad`` with reasons a coach can read (the
+    ``bad`` ones first). Times in session seconds."""
 
     verdict: str
     reasons: tuple[str, ...]
     dropped_samples: int
     max_gap_s: float
+    gaps_s: tuple[tuple[float, float], ...]          # (start, duration) of each gap in the time stamps
+    dropped_in_acceleration: bool
+    clipped_runs_s: dict[str, tuple[tuple[float, float], ...]]   # "forearm gyroscope" → (start, end) runs
+    acceleration_phase_s: tuple[float, float] | None  # elbow extension start → pronation end
     elbow_mismatch_rms_m: float
     elbow_mismatch_max_m: float
     heading_source: str          # "magnetometer" or "gyroscope"
+
+
+@dataclass(frozen=True)
+class Peak:
+    """A series' maximum and when it happened (session seconds)."""
+
+    value: float
+    time_s: float
 
 
 @dataclass(frozen=True)
@@ -44,6 +58,9 @@ class ThrowResult:
     omega_um_g: np.ndarray
     omega_fm_g: np.ndarray
     peak_forearm_speed_dps: float
+    loads: JointLoads            # global frame vectors (N, 3) + the signed varus / IR torque components
+    peaks: dict[str, Peak]       # each kinetic series (load_series keys) and "<rotation>_dps"
+    release_s: float | None      # ball release used by the dynamics (peak internal rotation)
     quality: ThrowQuality
 
 

@@ -306,16 +306,33 @@ def _sensor(clean: np.ndarray, spec: SensorSpec, fs_hz: float, rng: np.random.Ge
     return np.clip(np.round(noisy / lsb) * lsb, -spec.range, spec.range)
 
 
-def _imu_readings(R_g_seg, omega_g, a_imu_g, R_seg_imu, m_g, settings, rng) -> ImuRecording:
+def _imu_readings(R_g_seg, omega_g, a_imu_g, R_seg_imu, m_g, settings, rng) -> tuple[ImuRecording, np.ndarray]:
+    """Sensor readings of one IMU, and (N,) where the true signal exceeded a range (clipped samples)."""
     R_imu_g = np.swapaxes(R_g_seg @ R_seg_imu, 1, 2)
     gyr = np.einsum("nij,nj->ni", R_imu_g, omega_g) / DEG
-    f = np.einsum("nij,nj->ni", R_imu_g, a_imu_g - np.array([0.0, 0.0, -GRAVITY_MPS2]))
+    f = np.einsum("nij,nj->ni", R_imu_g, a_imu_g - np.array([0.0, 0.0, -GRAVITY_MPS2])) / 9.80665
     t = np.arange(R_g_seg.shape[0]) / settings.fs_hz
     gyr_m = _sensor(gyr, settings.gyro, settings.fs_hz, rng) * DEG
-    acc_m = _sensor(f / 9.80665, settings.acc, settings.fs_hz, rng) * 9.80665
+    acc_m = _sensor(f, settings.acc, settings.fs_hz, rng) * 9.80665
     mag_m = (_sensor(np.einsum("nij,j->ni", R_imu_g, m_g), settings.mag, settings.fs_hz, rng)
              if settings.with_mag else None)
-    return ImuRecording(t, gyr_m, acc_m, mag_m)
+    clipped = (np.abs(gyr) >= settings.gyro.range).any(axis=1) | (np.abs(f) >= settings.acc.range).any(axis=1)
+    return ImuRecording(t, gyr_m, acc_m, mag_m), clipped
+
+
+def _dropped_rows(n: int, plans: list[ThrowPlan], settings: SimulationSettings,
+                  rng: np.random.Generator) -> np.ndarray:
+    """(N,) bool, True for samples the simulated radio link loses (both sensors: one clock, one file row)."""
+    drop = np.zeros(n, dtype=bool)
+    fs = settings.fs_hz
+    first = int(20 * fs)  # after the alignment trial
+    for start in rng.integers(first, n - int(fs), settings.drop_bursts) if n > first + fs else []:
+        drop[start:start + int(rng.integers(1, 6))] = True
+    if settings.drop_in_acceleration:
+        for p in plans:
+            i = int(round((p.start_s + 1.25) * fs))
+            drop[i:i + 3] = True
+    return drop
 
 
 def random_athlete(rng: np.random.Generator, handedness: str) -> Athlete:
@@ -396,7 +413,7 @@ def _truth_throw(index, plan, script, athlete, settings, t_s) -> dict:
                          "elbow": (paths.p_elbow_g - origin).tolist(),
                          "wrist": (paths.p_wrist_g - origin).tolist()},
         "kinetics": kinetics,
-        "quality": {"verdict": "ok"},
+        "quality": {},
     }
 
 
@@ -416,11 +433,22 @@ def simulate_session(settings: SimulationSettings = SimulationSettings()) -> Sim
     inc = settings.mag_inclination_deg * DEG
     m_g = settings.mag_field_ut * np.array([np.cos(inc) * np.sin(heading), np.cos(inc) * np.cos(heading),
                                             -np.sin(inc)])
-    ua = _imu_readings(k.R_g_um, k.omega_um_g, paths.a_imu_um_g, R_seg_imu["upper_arm"], m_g, settings, rng)
-    fa = _imu_readings(k.R_g_fm, k.omega_fm_g, paths.a_imu_fm_g, R_seg_imu["forearm"], m_g, settings, rng)
+    ua, clip_u = _imu_readings(k.R_g_um, k.omega_um_g, paths.a_imu_um_g, R_seg_imu["upper_arm"], m_g, settings, rng)
+    fa, clip_f = _imu_readings(k.R_g_fm, k.omega_fm_g, paths.a_imu_fm_g, R_seg_imu["forearm"], m_g, settings, rng)
+    keep = ~_dropped_rows(t_s.size, plans, settings, rng)
+    ua, fa = (ImuRecording(r.t_s[keep], r.gyr_rps[keep], r.acc_mps2[keep], None if r.mag_ut is None else
+                           r.mag_ut[keep]) for r in (ua, fa))
+    throws = [_truth_throw(i, p, script, athlete, settings, t_s[keep]) for i, p in enumerate(plans)]
+    for th in throws:  # where the simulator put drops and clipping
+        i0, i1 = np.searchsorted(t_s, [th["start_s"], th["end_s"]])
+        window = slice(i0, i1 + 1)
+        th["quality"] = {"dropped_samples": int((~keep[window]).sum()),
+                         "dropped_s": t_s[window][~keep[window]].tolist(),
+                         "clipped_samples": int((clip_u | clip_f)[window].sum()),
+                         "clipped_s": t_s[window][(clip_u | clip_f)[window]].tolist()}
     truth = {
         "sample_rate_hz": settings.fs_hz,
         "alignment": {seg: {"R_seg_imu": R.tolist()} for seg, R in R_seg_imu.items()},
-        "throws": [_truth_throw(i, p, script, athlete, settings, t_s) for i, p in enumerate(plans)],
+        "throws": throws,
     }
     return SimulatedSession(ArmRecording(ua, fa), athlete, truth, tuple(plans))
