@@ -12,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from ..motion.dynamics import load_series
 from ..motion.results import SessionResult, ThrowResult
@@ -22,6 +23,14 @@ ROTATION_KEYS = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow
 
 def _r(x: np.ndarray, decimals: int) -> list:
     return np.round(np.asarray(x, dtype=float), decimals).tolist()
+
+
+def _wxyz(R: np.ndarray) -> np.ndarray:
+    """(N, 4) scalar-first unit quaternions of rotations (N, 3, 3), sign-continuous in time."""
+    q = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
+    flip = np.cumprod(np.where(np.einsum("ij,ij->i", q[1:], q[:-1]) < 0, -1.0, 1.0))
+    q[1:] *= flip[:, None]
+    return q
 
 
 def kinetics_to_dict(th: ThrowResult) -> dict:
@@ -59,6 +68,7 @@ def throw_to_dict(th: ThrowResult) -> dict:
             "upper_arm_imu": _r(th.path.p_imu_um_g, 5),
             "forearm_imu": _r(th.path.p_imu_fm_g, 5),
         },
+        "attitude_wxyz": {"upper_arm": _r(_wxyz(th.R_g_um), 6), "forearm": _r(_wxyz(th.R_g_fm), 6)},
         "peak_forearm_speed_dps": round(th.peak_forearm_speed_dps, 3),
         "kinetics": kinetics_to_dict(th),
         "quality": {
