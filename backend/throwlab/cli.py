@@ -65,8 +65,8 @@ def _summary(res) -> str:
                      f"{peak('elbow_extension'):>7} {peak('forearm_pronation'):>8} "
                      f"{th.peaks['elbow_varus_torque_nm'].value:9.1f} "
                      f"{th.peaks['shoulder_internal_rotation_torque_nm'].value:10.1f}  {order:<18} {q.verdict}")
-        for r in q.reasons:
-            lines.append(f"      {q.verdict if q.verdict == 'bad' else 'note'}: {r}")
+        for i, r in enumerate(q.reasons):
+            lines.append(f"      {'bad' if i < q.n_bad else 'note'}: {r}")
     return "\n".join(lines)
 
 
@@ -131,11 +131,28 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                               handedness="left" if args.left else "right",
                                               with_mag=not args.no_mag, ball_mass_kg=args.ball_mass,
                                               drop_bursts=args.drop_bursts))
-    write_bundle(args.out, sim.recording, sim.athlete, ball_mass_kg=args.ball_mass,
-                 extra_files={"truth.json": json.dumps(sim.truth, separators=(",", ":"))})
+    extra = {"truth.json": json.dumps(sim.truth, separators=(",", ":"))}
+    recording = sim.recording
+    if args.uncalibrated:
+        recording, extra["calibration.json"] = uncalibrated(recording, args.seed)
+    write_bundle(args.out, recording, sim.athlete, ball_mass_kg=args.ball_mass, extra_files=extra)
     n = sim.recording.upper_arm.n_samples
+    if args.uncalibrated:
+        print("  raw values, calibration.json holds the true calibration")
     print(f"simulated {args.throws} throw(s), {n / args.fs:.1f} s at {args.fs:g} Hz → {args.out}")
     return 0
+
+
+def uncalibrated(recording, seed: int):
+    """The recording as raw, uncalibrated sensors would give it, and the bundle's calibration.json text."""
+    from .formats.calibration_json import format_calibration_json, imu_calibration_to_json
+    from .motion.recording import ArmRecording
+    from .motion.simulate_calibration import corrupt, random_calibration_truth
+
+    truths = {"upper_arm": random_calibration_truth(seed * 2 + 1), "forearm": random_calibration_truth(seed * 2 + 2)}
+    raw = ArmRecording(corrupt(recording.upper_arm, truths["upper_arm"]), corrupt(recording.forearm, truths["forearm"]))
+    text = format_calibration_json({k: imu_calibration_to_json(v) for k, v in truths.items()})
+    return raw, text
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -176,7 +193,13 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the thrower holds a ball of this mass until release (a baseball: 0.145; default none)")
     s.add_argument("--drop-bursts", type=int, default=0, metavar="N",
                    help="lose N short bursts of samples, as a radio link does (default 0)")
+    s.add_argument("--uncalibrated", action="store_true",
+                   help="write raw, uncalibrated sensor values (scale, offset, soft-iron errors) with the true "
+                   "calibration.json beside them")
     s.set_defaults(func=cmd_simulate)
+    from .cli_calibrate import add_calibrate_parser
+
+    add_calibrate_parser(sub)
     return p
 
 

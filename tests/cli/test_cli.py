@@ -129,3 +129,27 @@ def test_bad_options_exit_2(tmp_path, bundle):
     assert run("analyze", str(bundle), "--elbow-weight", "3").returncode == 2
     assert run("simulate", str(tmp_path / "x.zip"), "--fs", "10").returncode == 2
     assert run("analyze", str(tmp_path / "does-not-exist.zip")).returncode == 2
+
+
+def test_an_uncalibrated_bundle_is_calibrated_by_its_calibration_json(tmp_path):
+    """Raw sensors (±3 % scale, offsets, soft iron) + their calibration.json give the clean session's
+    results; the same raw files without it are flagged bad, never reported as if fine."""
+    clean, raw = tmp_path / "clean.zip", tmp_path / "raw.zip"
+    for out, extra in ((clean, []), (raw, ["--uncalibrated"])):
+        assert run("simulate", str(out), "--throws", "1", "--fs", "500", "--seed", "8", *extra).returncode == 0
+    results = {}
+    for name, bundle in (("clean", clean), ("raw", raw)):
+        out = tmp_path / f"{name}.json"
+        assert run("analyze", str(bundle), "--json", str(out)).returncode == 0
+        results[name] = json.loads(out.read_text())["throws"][0]
+    for key in ("elbow_varus_torque_nm", "upper_arm_internal_rotation_dps", "elbow_extension_dps"):
+        assert results["raw"]["kinetics"]["peaks"][key]["value"] == pytest.approx(
+            results["clean"]["kinetics"]["peaks"][key]["value"], rel=0.01)
+    folder = tmp_path / "nocal"
+    folder.mkdir()
+    with zipfile.ZipFile(raw) as z:
+        z.extractall(folder)
+    (folder / "calibration.json").unlink()
+    out = tmp_path / "nocal.json"
+    assert run("analyze", str(folder), "--json", str(out)).returncode == 0
+    assert json.loads(out.read_text())["throws"][0]["quality"]["verdict"] == "bad"

@@ -105,13 +105,13 @@ def test_write_and_load_folder_and_zip(tmp_path, h):
 
 def test_zip_with_one_top_level_folder(tmp_path, h):
     files = valid_files(h)
-    files["calibration.json"] = b'{"anything": 1}'
+    files["notes.json"] = b'{"anything": 1}'  # a file the bundle does not know is kept, not read
     zip_raw(tmp_path / "a.zip", files, prefix="session_07/")
     with zipfile.ZipFile(tmp_path / "a.zip", "a") as zf:  # what macOS adds
         zf.writestr("__MACOSX/session_07/._upper_arm.csv", b"\x00\x05junk")
     b = load_bundle(tmp_path / "a.zip")
-    assert set(b.raw_files) == {"upper_arm.csv", "forearm.csv", "calibration.json"}
-    assert b.raw_files["calibration.json"] == b'{"anything": 1}'
+    assert set(b.raw_files) == {"upper_arm.csv", "forearm.csv", "notes.json"}
+    assert b.raw_files["notes.json"] == b'{"anything": 1}'
     assert b.recording.upper_arm.n_samples == 30
 
 
@@ -396,10 +396,10 @@ def test_athlete_to_json_of_defaults_is_the_spec_shape():
 
 def test_write_bundle_files_and_refusals(tmp_path, h):
     arm = h.make_arm(10, mag=False)
-    write_bundle(tmp_path / "w", arm, extra_files={"calibration.json": b'{"a": 1}',
+    write_bundle(tmp_path / "w", arm, extra_files={"notes.json": b'{"a": 1}',
                                                    "sub/readme.txt": "héllo"})
     assert sorted(p.relative_to(tmp_path / "w").as_posix() for p in (tmp_path / "w").rglob("*") if p.is_file()) \
-        == ["calibration.json", "forearm.csv", "sub/readme.txt", "upper_arm.csv"]
+        == ["forearm.csv", "notes.json", "sub/readme.txt", "upper_arm.csv"]
     assert (tmp_path / "w" / "sub" / "readme.txt").read_bytes() == "héllo".encode()
     b = load_bundle(tmp_path / "w")
     assert_same_athlete(b.athlete, Athlete())
@@ -430,3 +430,12 @@ def test_arm_recording_types(tmp_path, h):
     rec = load_bundle(tmp_path / "t").recording
     assert isinstance(rec, ArmRecording) and rec.has_mag
     assert rec.upper_arm.gyr_rps.shape == (8, 3) and rec.t_s.shape == (8,)
+
+
+def test_a_bad_calibration_json_is_refused_naming_the_field(tmp_path, h):
+    arm = h.make_arm(20)
+    write_bundle(tmp_path / "b", arm, extra_files={
+        "calibration.json": '{"forearm": {"gyroscope": {"offset_dps": [0, 0, 0], "matrix": [[1, 0], [0, 1]]}}}'})
+    with pytest.raises(InputError) as e:
+        load_bundle(tmp_path / "b")
+    assert e.value.file == "calibration.json" and "forearm.gyroscope.matrix" in str(e.value)

@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from throwlab.formats.calibration_json import CALIBRATION_FILE, parse_bundle_calibration
 from throwlab.formats.errors import InputError
 from throwlab.formats.xio_csv import TIME_COLUMN, format_xio_csv, read_xio_csv
 from throwlab.motion.anthropometry import (
@@ -34,6 +35,7 @@ from throwlab.motion.anthropometry import (
     SegmentParams,
     segment_params,
 )
+from throwlab.motion.calibration import apply_calibration
 from throwlab.motion.recording import ArmRecording, ImuRecording
 
 UPPER_ARM_FILE = "upper_arm.csv"
@@ -63,6 +65,8 @@ class SessionBundle:
             separators, relative to the bundle root, i.e. without the zip's top-level folder).
         warnings: things that were accepted but look wrong (e.g. unknown keys in session.json).
         ball_mass_kg: session.json's top-level ``ball_mass_kg`` (0–1 kg; 0 = no ball, the default).
+        calibrated: the IMUs that ``calibration.json`` calibrated (applied to ``recording``, eq. 73; the raw
+            values stay in ``raw_files``).
     """
 
     recording: ArmRecording
@@ -71,6 +75,7 @@ class SessionBundle:
     raw_files: dict[str, bytes]
     warnings: tuple[str, ...]
     ball_mass_kg: float = 0.0
+    calibrated: tuple[str, ...] = ()
 
 
 # ----------------------------------------------------------------------------------------------- loading
@@ -107,6 +112,11 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
     upper = read_xio_csv(files[UPPER_ARM_FILE], name=UPPER_ARM_FILE)
     fore = read_xio_csv(files[FOREARM_FILE], name=FOREARM_FILE)
     _check_same_clock(upper, fore, bundle_name)
+    calibration = parse_bundle_calibration(files[CALIBRATION_FILE]) if CALIBRATION_FILE in files else {}
+    if "upper_arm" in calibration:  # eq. 73, before anything else
+        upper = apply_calibration(upper, calibration["upper_arm"])
+    if "forearm" in calibration:
+        fore = apply_calibration(fore, calibration["forearm"])
 
     if SESSION_FILE in files:
         athlete, warnings = parse_session_json(files[SESSION_FILE])
@@ -120,6 +130,7 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
         raw_files=files,
         warnings=tuple(warnings),
         ball_mass_kg=ball_mass_kg,
+        calibrated=tuple(sorted(calibration)),
     )
 
 

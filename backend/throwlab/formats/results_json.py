@@ -72,7 +72,8 @@ def throw_to_dict(th: ThrowResult) -> dict:
         "peak_forearm_speed_dps": round(th.peak_forearm_speed_dps, 3),
         "kinetics": kinetics_to_dict(th),
         "quality": {
-            "verdict": q.verdict, "reasons": list(q.reasons), "dropped_samples": q.dropped_samples,
+            "verdict": q.verdict, "reasons": list(q.reasons), "problems": list(q.reasons[:q.n_bad]),
+            "notes": list(q.reasons[q.n_bad:]), "dropped_samples": q.dropped_samples,
             "max_gap_s": round(q.max_gap_s, 6),
             "gaps_s": [[round(a, 6), round(d, 6)] for a, d in q.gaps_s],
             "dropped_in_acceleration": q.dropped_in_acceleration,

@@ -118,14 +118,15 @@ def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings,
     warning = None
     if ctx.mag_ref_g is not None:
         m = _mean(ctx.imu.mag_ut, pre, trim)
-        dip = np.degrees(np.arccos(np.clip(up @ m / np.linalg.norm(up) / np.linalg.norm(m), -1, 1)))
-        dip_ref = np.degrees(np.arccos(np.clip(ctx.mag_ref_g[2] / np.linalg.norm(ctx.mag_ref_g), -1, 1)))
+        # inclination: the field's angle below the horizontal (the magnetic dip), here and in the alignment
+        dip = np.degrees(np.arcsin(np.clip(-(up @ m) / np.linalg.norm(up) / np.linalg.norm(m), -1, 1)))
+        dip_ref = np.degrees(np.arcsin(np.clip(-ctx.mag_ref_g[2] / np.linalg.norm(ctx.mag_ref_g), -1, 1)))
         norm_ratio = np.linalg.norm(m) / np.linalg.norm(ctx.mag_ref_g)
         if abs(dip - dip_ref) <= settings.mag_dip_tolerance_deg and \
                 abs(norm_ratio - 1.0) <= settings.mag_norm_tolerance:
             return triad(up, m, UP, ctx.mag_ref_g), "magnetometer", None
-        warning = (f"magnetic field at the set position differs from the alignment reading (dip {dip:.0f}° vs "
-                   f"{dip_ref:.0f}°, strength ×{norm_ratio:.2f}): heading from the gyroscope instead")
+        warning = (f"magnetic field at the set position differs from the alignment reading (inclination "
+                   f"{dip:.0f}° vs {dip_ref:.0f}°, strength ×{norm_ratio:.2f}): heading from the gyroscope instead")
     R = ctx.gyro_R_at_still()[pre.i0]
     return R, "gyroscope", warning
 
@@ -233,7 +234,8 @@ def _throw_quality(t: np.ndarray, fs: float, timing: dict, clipped: dict[str, np
     elif mm > q.mismatch_warn_m:
         warn.append(f"the two sensors disagree on the elbow position by up to {mm * 100:.0f} cm")
     return ThrowQuality(
-        verdict="bad" if bad else "warn" if warn else "ok", reasons=tuple(bad + warn), dropped_samples=dropped,
+        verdict="bad" if bad else "warn" if warn else "ok", reasons=tuple(bad + warn), n_bad=len(bad),
+        dropped_samples=dropped,
         max_gap_s=float(np.diff(t).max(initial=0.0)), gaps_s=tuple((g.start_s, g.duration_s) for g in gaps),
         dropped_in_acceleration=bool(gaps_in_accel), clipped_runs_s=clipped_runs,
         acceleration_phase_s=accel, elbow_mismatch_rms_m=float(np.sqrt(np.mean(mismatch**2))),

@@ -22,6 +22,7 @@ class ThrowQuality:
 
     verdict: str
     reasons: tuple[str, ...]
+    n_bad: int                   # reasons[:n_bad] make it bad, the rest are warnings
     dropped_samples: int
     max_gap_s: float
     gaps_s: tuple[tuple[float, float], ...]          # (start, duration) of each gap in the time stamps
