@@ -57,6 +57,7 @@ modified; output arrays are float64 and read-only.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -163,9 +164,15 @@ def butter_coefficients(order: int, cutoff_nyquist: float) -> tuple[np.ndarray, 
     return _readonly(np.asarray(b, dtype=np.float64)), _readonly(np.asarray(a, dtype=np.float64))
 
 
+@functools.lru_cache(maxsize=64)
+def _sos(order: int, cutoff_nyquist: float) -> np.ndarray:
+    """The design in second-order sections, made once per (order, cut-off): the pipeline filters every throw
+    with the same two."""
+    return butter(order, cutoff_nyquist, btype="low", output="sos")  # callers only read it
+
+
 def _lowpass(a: np.ndarray, cutoff_nyquist: float, order: int) -> np.ndarray:
-    sos = butter(order, cutoff_nyquist, btype="low", output="sos")
-    return sosfiltfilt(sos, a, axis=0, padtype="odd", padlen=_padlen(order))
+    return sosfiltfilt(_sos(order, float(cutoff_nyquist)), a, axis=0, padtype="odd", padlen=_padlen(order))
 
 
 def lowpass(x: np.ndarray, cutoff_nyquist: float, *, order: int = 3) -> np.ndarray:

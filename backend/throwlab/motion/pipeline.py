@@ -173,17 +173,18 @@ def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0
         heading_source="magnetometer" if sources == {"magnetometer"} else "gyroscope", warnings=tuple(warnings))
 
 
-def _angular_acceleration(t: np.ndarray, gyr_imu: np.ndarray, R_g_imu: np.ndarray, fs: float,
-                          settings: AnalysisSettings) -> np.ndarray:
-    """(N, 3) α in the global frame: the switchable-filtered body rate differentiated (seed ch. 6), then
-    rotated: ``α_g = R_g_imu · d/dt ω_imu`` (the body-frame derivative; ω × ω = 0)."""
-    smooth = switchable_lowpass(gyr_imu, fs, settings.filter).filtered
-    return np.einsum("nij,nj->ni", R_g_imu, np.gradient(smooth, t, axis=0))
+def _angular_accelerations(kin: _ThrowKinematics, fs: float, settings: AnalysisSettings) -> dict[str, np.ndarray]:
+    """(N, 3) α of each IMU in the global frame: the body rates, switchable-filtered together (one stage mask:
+    the arm's fast phase is one event), differentiated (seed ch. 6), then rotated:
+    ``α_g = R_g_imu · d/dt ω_imu`` (the body-frame derivative; ω × ω = 0)."""
+    both = np.concatenate([kin.gyr_imu[n] for n in IMUS], axis=1)
+    d = np.gradient(switchable_lowpass(both, fs, settings.filter).filtered, kin.t, axis=0)
+    return {n: np.einsum("nij,nj->ni", kin.R_g_imu[n], d[:, 3 * k:3 * k + 3]) for k, n in enumerate(IMUS)}
 
 
 def _throw_loads(kin: _ThrowKinematics, athlete: Athlete, release_s: float | None, fs: float,
                  settings: AnalysisSettings) -> JointLoads:
-    alpha = {n: _angular_acceleration(kin.t, kin.gyr_imu[n], kin.R_g_imu[n], fs, settings) for n in IMUS}
+    alpha = _angular_accelerations(kin, fs, settings)
     motion = ArmMotion(kin.R_g_um, kin.R_g_fm, kin.omega_g["upper_arm"], kin.omega_g["forearm"],
                        alpha["upper_arm"], alpha["forearm"], kin.acc_free_g["upper_arm"], kin.acc_free_g["forearm"])
     ball = None
