@@ -1,0 +1,42 @@
+// What each page needs, mapped onto the JSON API (/api/v1, OpenAPI at /docs). Pages never build URLs
+// themselves, so an API change is a change here only.
+const V1 = "/api/v1";
+
+async function all(api, path, query = {}) {
+  // every page of a list (the API pages everything that can grow; 500 per page at most)
+  const out = [];
+  for (let offset = 0; ; offset += 500) {
+    const page = await api.get(`${V1}${path}`, { ...query, limit: 500, offset });
+    out.push(...page.items);
+    if (out.length >= page.total || !page.items.length) return out;
+  }
+}
+
+export const ENDPOINTS = {
+  me: (api) => api.get(`${V1}/auth/me`),
+  login: (api, email, password) => api.post(`${V1}/auth/login`, { email, password }),
+  logout: (api) => api.post(`${V1}/auth/logout`, {}),
+  roster: (api) => api.get(`${V1}/dashboard/roster`),
+  athletesList: (api) => all(api, "/athletes"),
+  athlete: (api, id) => api.get(`${V1}/athletes/${id}`),
+  athleteSessions: (api, id) => all(api, "/sessions", { athlete_id: id }),
+  athleteThrows: (api, id) => all(api, "/throws", { athlete_id: id, sort: "recorded_at" }),
+  session: (api, id) => api.get(`${V1}/sessions/${id}`),
+  sessionThrows: (api, id) => api.get(`${V1}/dashboard/sessions/${id}/throws`),
+  job: (api, id) => api.get(`${V1}/jobs/${id}`),
+  throw: (api, id) => api.get(`${V1}/dashboard/throws/${id}`),
+  throwFlags: async (api, id) => (await api.get(`${V1}/flags`, { throw_id: id, limit: 500 })).items,
+  flag: (api, throwId, note) => api.post(`${V1}/flags`, { throw_id: Number(throwId), note }),
+  unflag: (api, flagId) => api.patch(`${V1}/flags/${flagId}`, { resolved: true }),
+  flags: (api) => api.get(`${V1}/dashboard/flags`),
+  teams: (api) => all(api, "/teams"),
+  saveRule: (api, teamId, limitNm, pct) => api.patch(`${V1}/teams/${teamId}`, { varus_limit_nm: limitNm, varus_baseline_pct: pct }),
+  upload: async (api, athleteId, files) => {
+    const form = new FormData();
+    if (athleteId) form.append("athlete_id", athleteId);
+    if (files.length === 1 && files[0].name.toLowerCase().endsWith(".zip")) form.append("bundle", files[0]);
+    else for (const f of files) form.append("files", f);
+    const res = await api.upload(`${V1}/sessions`, form);
+    return { session_id: res.session.id, job_id: res.job.id };
+  },
+};
