@@ -198,8 +198,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "calibration.json beside them")
     s.set_defaults(func=cmd_simulate)
     from .cli_calibrate import add_calibrate_parser
+    from .cli_server import add_server_parsers
 
     add_calibrate_parser(sub)
+    add_server_parsers(sub)
     return p
 
 

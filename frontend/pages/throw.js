@@ -38,16 +38,19 @@ function loadChart(el, r) {
   const t = r.time_s.map((v) => v - t0);
   const k = r.kinetics;
   const acc = r.quality.acceleration_phase_s;
-  const shapes = acc ? [{ type: "rect", xref: "x", yref: "paper", x0: acc[0] - t0, x1: acc[1] - t0, y0: 0, y1: 1, fillcolor: "#999", opacity: 0.18, line: { width: 0 } }] : [];
+  const shapes = acc ? [{ type: "rect", xref: "x", yref: "paper", x0: acc[0] - t0, x1: acc[1] - t0, y0: 0, y1: 1, fillcolor: "#999", opacity: 0.18, line: { width: 0 }, layer: "below" }] : [];
+  const range = acc ? [acc[0] - t0 - 0.4, acc[1] - t0 + 0.3] : undefined;
   plot(el, [
-    { x: t, y: k.elbow_force_n, name: "elbow force N", line: { color: COLORS.elbow } },
-    { x: t, y: k.shoulder_force_n, name: "shoulder force N", line: { color: COLORS.shoulder } },
-    { x: t, y: k.elbow_varus_torque_nm, name: "elbow varus torque N·m", line: { color: COLORS.elbow, dash: "dot" }, yaxis: "y2" },
-    { x: t, y: k.shoulder_internal_rotation_torque_nm, name: "shoulder IR torque N·m", line: { color: COLORS.shoulder, dash: "dot" }, yaxis: "y2" },
+    { x: t, y: k.elbow_force_n, name: "elbow force", line: { color: COLORS.elbow }, hovertemplate: "%{y:.0f} N<extra>elbow force</extra>" },
+    { x: t, y: k.shoulder_force_n, name: "shoulder force", line: { color: COLORS.shoulder }, hovertemplate: "%{y:.0f} N<extra>shoulder force</extra>" },
+    { x: t, y: k.elbow_varus_torque_nm, name: "elbow varus torque", line: { color: COLORS.elbow, dash: "dot" }, xaxis: "x2", yaxis: "y2", hovertemplate: "%{y:.1f} N·m<extra>elbow varus</extra>" },
+    { x: t, y: k.shoulder_internal_rotation_torque_nm, name: "shoulder IR torque", line: { color: COLORS.shoulder, dash: "dot" }, xaxis: "x2", yaxis: "y2", hovertemplate: "%{y:.1f} N·m<extra>shoulder IR</extra>" },
   ], {
-    title: { text: "Joint forces and torques (grey: acceleration phase)", x: 0, font: { size: 14 } },
-    xaxis: { title: "s from window start", range: acc ? [acc[0] - t0 - 0.4, acc[1] - t0 + 0.3] : undefined },
-    yaxis: { title: "N" }, yaxis2: { title: "N·m", overlaying: "y", side: "right" }, shapes, height: 380,
+    title: { text: "Joint forces (top) and torques (bottom); grey: acceleration phase", x: 0, font: { size: 14 } },
+    grid: { rows: 2, columns: 1, pattern: "independent", roworder: "top to bottom" },
+    xaxis: { range, matches: "x2", showticklabels: false }, xaxis2: { title: "s from window start", range },
+    yaxis: { title: "N", rangemode: "tozero" }, yaxis2: { title: "N·m" },
+    shapes: shapes.flatMap((sh) => [sh, { ...sh, xref: "x2" }]), height: 440,
   });
 }
 
@@ -77,7 +80,7 @@ export async function render(main, [id], ctx) {
         Spheres: where each rotation starts (large) and peaks (small). Grey arm: the pose at peak elbow varus torque and at peak shoulder force, with force (orange) and torque (purple) arrows.</p>
     </div>
     <div class="card"><div id="c-rot" class="chart" style="height:420px"></div></div>
-    <div class="card"><div id="c-load" class="chart" style="height:380px"></div></div>
+    <div class="card"><div id="c-load" class="chart" style="height:440px"></div></div>
     <div class="card" id="flagbox"></div>`;
   rotationChart(main.querySelector("#c-rot"), r);
   loadChart(main.querySelector("#c-load"), r);

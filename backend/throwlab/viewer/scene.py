@@ -143,7 +143,7 @@ def suggested_camera(plan: ScenePlan) -> tuple[np.ndarray, np.ndarray]:
     center = 0.5 * (wrist.min(axis=0) + wrist.max(axis=0))
     side = 1.0 if wrist[:, 0].mean() >= 0 else -1.0
     extent = float(np.max(wrist.max(axis=0) - wrist.min(axis=0)))
-    return center + np.array([side * 1.3, -0.7, 0.4]) * max(extent, 0.8), center
+    return center + np.array([side * 0.95, -0.55, 0.25]) * max(extent, 0.8), center
 
 
 def viewer_query(plan: ScenePlan, playback_url: str) -> str:
@@ -162,7 +162,7 @@ def _segments(points: np.ndarray) -> np.ndarray:
 
 def draw_static(scene, plan: ScenePlan) -> None:
     """Ground, target, paths, chain markers and peak poses (everything that does not move)."""
-    scene.add_grid("/world/grid", width=6.0, height=6.0, cell_size=0.25, section_size=1.0,
+    scene.add_grid("/world/grid", width=3.0, height=3.0, cell_size=0.25, section_size=1.0,
                    position=(0.0, 0.0, -GROUND_BELOW_SHOULDER_M))
     scene.add_arrows("/world/target", np.array([[[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]), (40, 40, 40),
                      shaft_radius=0.008, head_radius=0.03, head_length=0.08)

@@ -1,0 +1,1 @@
+"""The JSON API (FastAPI): :func:`throwlab.api.main.create_app` builds it; routes by domain in ``routes/``."""

@@ -1,0 +1,142 @@
+"""Dependencies as ``Annotated`` aliases: the database, the current user (and their :class:`Scope`), role
+requirements, the job runner, pagination.
+
+Authentication, in this order: ``Authorization: Bearer <token>`` (scripts), else the ``throwlab_session``
+cookie (browsers) — for which unsafe methods also need ``X-CSRF-Token`` (see :mod:`throwlab.services.auth`).
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import datetime, timezone
+from typing import Annotated, Callable
+
+from fastapi import Depends, Query, Request
+from pydantic import BaseModel, Field
+
+from throwlab.jobs.queue import SQLiteJobQueue
+from throwlab.jobs.runner import JobRunner
+from throwlab.services import auth
+from throwlab.services.errors import Forbidden, Unauthorized
+from throwlab.services.scope import Scope, User
+from throwlab.settings import ServerSettings
+from throwlab.store.db import Database
+from throwlab.store.raw import RawStore
+
+from .schemas import MAX_PAGE
+
+SESSION_COOKIE = "throwlab_session"
+CSRF_COOKIE = "throwlab_csrf"
+CSRF_HEADER = "X-CSRF-Token"
+SAFE_METHODS = frozenset({"GET", "HEAD", "OPTIONS"})
+TOKEN_TOUCH_S = 300  # a bearer token's last_used_at is written at most this often
+
+
+def get_db(request: Request) -> Database:
+    return request.app.state.db
+
+
+def get_settings(request: Request) -> ServerSettings:
+    return request.app.state.settings
+
+
+def get_runner(request: Request) -> JobRunner:
+    return request.app.state.runner
+
+
+def get_queue(request: Request) -> SQLiteJobQueue:
+    return request.app.state.queue
+
+
+def get_raw(request: Request) -> RawStore:
+    return request.app.state.raw
+
+
+DbDep = Annotated[Database, Depends(get_db)]
+SettingsDep = Annotated[ServerSettings, Depends(get_settings)]
+RunnerDep = Annotated[JobRunner, Depends(get_runner)]
+QueueDep = Annotated[SQLiteJobQueue, Depends(get_queue)]
+RawDep = Annotated[RawStore, Depends(get_raw)]
+
+
+def _bearer(request: Request) -> str | None:
+    header = request.headers.get("authorization", "")
+    scheme, _, value = header.partition(" ")
+    if scheme.lower() == "bearer" and value.strip():
+        return value.strip()
+    return None
+
+
+def get_current_user(request: Request, db: DbDep, settings: SettingsDep) -> User:
+    token = _bearer(request)
+    if token is not None:
+        with db.read() as r:
+            found = auth.user_for_bearer(r, token)
+        if found is None:
+            raise Unauthorized("invalid, expired or revoked token")
+        user, token_id, last_used = found
+        if last_used is None or _age_s(last_used) > TOKEN_TOUCH_S:
+            with db.write() as w:
+                auth.touch_token(w, token_id)
+        request.state.auth = "bearer"
+        return user
+    cookie = request.cookies.get(SESSION_COOKIE)
+    if cookie:
+        with db.read() as r:
+            user = auth.user_for_session(r, cookie)
+        if user is None:
+            raise Unauthorized("your login has expired; log in again")
+        if request.method not in SAFE_METHODS:
+            secret = settings.secret_key.get_secret_value()
+            if not auth.csrf_ok(secret, cookie, request.headers.get(CSRF_HEADER), request.cookies.get(CSRF_COOKIE)):
+                raise Forbidden(f"missing or wrong CSRF token: send the {CSRF_COOKIE} cookie's value as "
+                                f"{CSRF_HEADER}")
+        request.state.auth = "cookie"
+        request.state.session_token = cookie
+        return user
+    raise Unauthorized("log in first (POST /api/v1/auth/login), or send Authorization: Bearer <token>")
+
+
+def _age_s(iso: str) -> float:
+    try:
+        t = datetime.strptime(iso, "%Y-%m-%dT%H:%M:%SZ").replace(tzinfo=timezone.utc).timestamp()
+    except ValueError:
+        return float("inf")
+    return time.time() - t
+
+
+CurrentUser = Annotated[User, Depends(get_current_user)]
+
+
+def get_scope(user: CurrentUser) -> Scope:
+    return Scope(user)
+
+
+ScopeDep = Annotated[Scope, Depends(get_scope)]
+
+
+def require_roles(*roles: str) -> Callable[[User], User]:
+    """A dependency admitting only users with one of ``roles`` (403 otherwise)."""
+
+    def check(user: CurrentUser) -> User:
+        if user.role not in roles:
+            raise Forbidden(f"this needs the role {' or '.join(roles)}")
+        return user
+
+    return check
+
+
+AdminUser = Annotated[User, Depends(require_roles("admin"))]
+
+
+class PageQuery(BaseModel):
+    limit: int = Field(50, ge=1, le=MAX_PAGE)
+    offset: int = Field(0, ge=0)
+
+
+def page_params(limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
+                offset: Annotated[int, Query(ge=0)] = 0) -> PageQuery:
+    return PageQuery(limit=limit, offset=offset)
+
+
+PageDep = Annotated[PageQuery, Depends(page_params)]

@@ -1,0 +1,455 @@
+"""Pydantic schema families of the JSON API: ``<Thing>Public`` (what the API returns), ``<Thing>Create`` (a
+POST body), ``<Thing>Update`` (a PATCH body: every field optional), and ``Page[<Thing>Public]`` for lists."""
+
+from __future__ import annotations
+
+import json
+from datetime import date
+from typing import Any, Generic, Literal, TypeVar
+
+from pydantic import BaseModel, ConfigDict, Field
+
+from throwlab.jobs.metrics import METRIC_COLUMNS
+
+Role = Literal["admin", "coach", "staff", "player"]
+Handedness = Literal["right", "left"]
+T = TypeVar("T")
+
+MAX_PAGE = 500
+
+
+class Page(BaseModel, Generic[T]):
+    """One page of a list: ``items``, the ``total`` matching the filters, and the ``limit``/``offset`` used."""
+
+    items: list[T]
+    total: int
+    limit: int
+    offset: int
+
+
+def _row(row: Any) -> dict:
+    return dict(row) if not isinstance(row, dict) else row
+
+
+# ------------------------------------------------------------------------------------------------- auth
+
+
+class LoginRequest(BaseModel):
+    email: str
+    password: str
+
+
+class UserPublic(BaseModel):
+    id: int
+    email: str
+    name: str
+    role: Role
+    active: bool
+    created_at: str
+
+
+class LoginResponse(BaseModel):
+    user: UserPublic
+    csrf_token: str = Field(description="send it as X-CSRF-Token with every POST/PUT/PATCH/DELETE that uses the "
+                                        "session cookie (also in the throwlab_csrf cookie)")
+
+
+class TokenCreate(BaseModel):
+    name: str = Field(min_length=1, max_length=100)
+    expires_days: float | None = Field(None, gt=0, description="none: the token does not expire")
+
+
+class TokenPublic(BaseModel):
+    id: int
+    name: str
+    created_at: str
+    expires_epoch: float | None
+    last_used_at: str | None
+    revoked_at: str | None
+
+    @classmethod
+    def of(cls, row: Any) -> "TokenPublic":
+        return cls(**{k: row[k] for k in cls.model_fields})
+
+
+class TokenCreated(TokenPublic):
+    token: str = Field(description="the bearer token; shown only now")
+
+
+# ------------------------------------------------------------------------------------------------ users
+
+
+class UserCreate(BaseModel):
+    email: str
+    name: str = ""
+    role: Role
+    password: str
+
+
+class UserUpdate(BaseModel):
+    name: str | None = None
+    role: Role | None = None
+    active: bool | None = None
+    password: str | None = None
+
+
+class PasswordChange(BaseModel):
+    current_password: str
+    new_password: str
+
+
+# ------------------------------------------------------------------------------------------------ teams
+
+
+class FlagRules(BaseModel):
+    varus_limit_nm: float | None = Field(None, description="flag throws whose peak elbow varus torque exceeds "
+                                                           "this (N·m); null: rule off")
+    varus_baseline_pct: float | None = Field(15.0, description="flag throws this many percent above the athlete's "
+                                                               "baseline; null: rule off")
+    baseline_min_throws: int = Field(10, ge=1, description="earlier throws needed before the baseline counts")
+    baseline_window: int = Field(50, ge=1, description="the baseline is the median of this many earlier throws")
+
+
+class TeamCreate(FlagRules):
+    name: str = Field(min_length=1, max_length=200)
+
+
+class TeamUpdate(BaseModel):
+    name: str | None = Field(None, min_length=1, max_length=200)
+    varus_limit_nm: float | None = None
+    varus_baseline_pct: float | None = None
+    baseline_min_throws: int | None = Field(None, ge=1)
+    baseline_window: int | None = Field(None, ge=1)
+
+
+class TeamPublic(FlagRules):
+    id: int
+    name: str
+    created_at: str
+
+    @classmethod
+    def of(cls, row: Any) -> "TeamPublic":
+        return cls(**{k: row[k] for k in cls.model_fields})
+
+
+# --------------------------------------------------------------------------------------------- athletes
+
+
+class SegmentBody(BaseModel):
+    """One segment in session.json's units (all optional; missing values follow from the body mass)."""
+
+    model_config = ConfigDict(extra="forbid")
+    length_m: float | None = None
+    mass_kg: float | None = None
+    com_from_proximal_m: float | None = None
+    inertia_com_kgm2: list[float] | None = None
+    sensor_position_m: list[float] | None = None
+
+
+class AthleteCreate(BaseModel):
+    team_id: int
+    name: str = Field(min_length=1, max_length=200)
+    handedness: Handedness = "right"
+    body_mass_kg: float | None = None
+    upper_arm: SegmentBody | None = None
+    forearm: SegmentBody | None = None
+    user_id: int | None = Field(None, description="the linked player account (admin only)")
+
+    def body(self) -> dict:
+        out: dict = {"handedness": self.handedness, "body_mass_kg": self.body_mass_kg}
+        for seg in ("upper_arm", "forearm"):
+            v = getattr(self, seg)
+            if v is not None:
+                out[seg] = v.model_dump(exclude_none=True)
+        return {k: v for k, v in out.items() if v is not None}
+
+
+class AthleteUpdate(BaseModel):
+    name: str | None = Field(None, min_length=1, max_length=200)
+    team_id: int | None = None
+    handedness: Handedness | None = None
+    body_mass_kg: float | None = None
+    upper_arm: SegmentBody | None = None
+    forearm: SegmentBody | None = None
+    user_id: int | None = None
+
+    def changes(self) -> dict:
+        sent = self.model_fields_set
+        out: dict = {k: getattr(self, k) for k in ("name", "team_id") if k in sent}
+        if "user_id" in sent:
+            out["user_id"] = self.user_id
+        body: dict = {}
+        for k in ("handedness", "body_mass_kg"):
+            if k in sent and getattr(self, k) is not None:
+                body[k] = getattr(self, k)
+        for seg in ("upper_arm", "forearm"):
+            if seg in sent and getattr(self, seg) is not None:
+                body[seg] = getattr(self, seg).model_dump(exclude_none=True)
+        if body:
+            out["body"] = body
+        return out
+
+
+class AthletePublic(BaseModel):
+    id: int
+    team_id: int
+    user_id: int | None
+    name: str
+    handedness: Handedness
+    body_mass_kg: float
+    body: dict = Field(description="session.json's \"athlete\" object with every value explicit")
+    created_at: str
+
+    @classmethod
+    def of(cls, row: Any) -> "AthletePublic":
+        r = _row(row)
+        return cls(**{k: r[k] for k in cls.model_fields if k != "body"}, body=json.loads(r["body_json"]))
+
+
+# ---------------------------------------------------------------------------------------------- sensors
+
+
+class SensorCreate(BaseModel):
+    team_id: int
+    serial: str = Field(min_length=1, max_length=100)
+    model: str = ""
+
+
+class SensorPublic(BaseModel):
+    id: int
+    team_id: int
+    serial: str
+    model: str
+    created_at: str
+    calibration_id: int | None = Field(None, description="the current (newest) calibration")
+
+    @classmethod
+    def of(cls, row: Any) -> "SensorPublic":
+        return cls(**{k: row[k] for k in cls.model_fields})
+
+
+class CalibrationPublic(BaseModel):
+    id: int
+    sensor_id: int
+    calibration: dict
+    sha256: str
+    created_at: str
+    created_by: int | None
+
+    @classmethod
+    def of(cls, row: Any) -> "CalibrationPublic":
+        return cls(id=row["id"], sensor_id=row["sensor_id"], calibration=json.loads(row["calibration_json"]),
+                   sha256=row["sha256"], created_at=row["created_at"], created_by=row["created_by"])
+
+
+class SetupCreate(BaseModel):
+    athlete_id: int
+    date: date
+    upper_arm_sensor_id: int | None = None
+    forearm_sensor_id: int | None = None
+    placement: dict = Field(default_factory=dict, description="free-form: where and how the sensors sat")
+
+
+class SetupPublic(BaseModel):
+    id: int
+    athlete_id: int
+    date: str
+    upper_arm_sensor_id: int | None
+    forearm_sensor_id: int | None
+    placement: dict
+    alignment: dict | None = Field(description="R_seg_imu per segment, from the first analysed session using it")
+    created_at: str
+
+    @classmethod
+    def of(cls, row: Any) -> "SetupPublic":
+        return cls(id=row["id"], athlete_id=row["athlete_id"], date=row["date"],
+                   upper_arm_sensor_id=row["upper_arm_sensor_id"], forearm_sensor_id=row["forearm_sensor_id"],
+                   placement=json.loads(row["placement_json"] or "{}"),
+                   alignment=json.loads(row["alignment_json"]) if row["alignment_json"] else None,
+                   created_at=row["created_at"])
+
+
+# --------------------------------------------------------------------------------------- sessions, jobs
+
+JobStatus = Literal["queued", "running", "done", "failed"]
+SessionStatus = Literal["queued", "analysing", "analysed", "failed"]
+
+
+class JobPublic(BaseModel):
+    id: int
+    kind: str
+    session_id: int
+    status: JobStatus
+    stage: str
+    progress: float = Field(description="0–1")
+    percent: int
+    attempts: int
+    max_attempts: int
+    error: str | None
+    created_at: str
+    started_at: str | None
+    finished_at: str | None
+    updated_at: str
+
+    @classmethod
+    def of(cls, row: Any) -> "JobPublic":
+        r = _row(row)
+        return cls(**{k: r[k] for k in cls.model_fields if k != "percent"}, percent=int(round(100 * r["progress"])))
+
+
+class SessionFilePublic(BaseModel):
+    name: str
+    sha256: str
+    size: int
+
+
+class SessionPublic(BaseModel):
+    id: int
+    athlete_id: int
+    athlete_name: str
+    setup_id: int | None
+    recorded_at: str
+    source: str
+    notes: str
+    digest: str
+    status: SessionStatus
+    n_throws: int
+    job_id: int | None = Field(description="the newest analysis job")
+    upload_warnings: list[str]
+    analysis_version: str | None
+    analysed_at: str | None
+    created_at: str
+
+    @classmethod
+    def of(cls, row: Any) -> "SessionPublic":
+        r = _row(row)
+        return cls(**{k: r[k] for k in cls.model_fields if k != "upload_warnings"},
+                   upload_warnings=json.loads(r["upload_warnings"] or "[]"))
+
+
+class SessionDetail(SessionPublic):
+    files: list[SessionFilePublic]
+    analysis: dict | None = Field(description="the session part of the output contract (alignment, still "
+                                              "windows, warnings; the throws are under /throws)")
+
+
+class UploadResult(BaseModel):
+    session: SessionPublic
+    job: JobPublic
+
+
+# ------------------------------------------------------------------------------------------------ throws
+
+SortField = Literal[tuple([s for f in ("recorded_at", *METRIC_COLUMNS) for s in (f, "-" + f)])]  # type: ignore
+
+
+class ThrowQuery(BaseModel):
+    """Filters, sort and page of ``GET /throws``; metric bounds are inclusive."""
+
+    model_config = ConfigDict(extra="forbid")
+    athlete_id: list[int] = Field(default_factory=list, description="repeat for several athletes")
+    team_id: int | None = None
+    session_id: int | None = None
+    date_from: date | None = Field(None, description="recorded on or after (UTC date)")
+    date_to: date | None = Field(None, description="recorded on or before (UTC date)")
+    quality: list[Literal["ok", "warn", "bad"]] = Field(default_factory=list)
+    flagged: bool | None = Field(None, description="true: only throws with an open flag; false: only without")
+    min_peak_elbow_varus_torque_nm: float | None = None
+    max_peak_elbow_varus_torque_nm: float | None = None
+    min_peak_shoulder_ir_torque_nm: float | None = None
+    max_peak_shoulder_ir_torque_nm: float | None = None
+    min_peak_ir_velocity_dps: float | None = None
+    max_peak_ir_velocity_dps: float | None = None
+    min_peak_elbow_extension_dps: float | None = None
+    max_peak_elbow_extension_dps: float | None = None
+    min_peak_pronation_dps: float | None = None
+    max_peak_pronation_dps: float | None = None
+    min_peak_elbow_force_n: float | None = None
+    max_peak_elbow_force_n: float | None = None
+    min_peak_forearm_speed_dps: float | None = None
+    max_peak_forearm_speed_dps: float | None = None
+    min_arm_slot_deg: float | None = None
+    max_arm_slot_deg: float | None = None
+    sort: SortField = Field("-recorded_at", description="a field, '-' first for descending")
+    limit: int = Field(50, ge=1, le=MAX_PAGE)
+    offset: int = Field(0, ge=0)
+
+    def bounds(self) -> tuple[dict[str, float], dict[str, float]]:
+        lo = {c: getattr(self, f"min_{c}") for c in METRIC_COLUMNS if getattr(self, f"min_{c}") is not None}
+        hi = {c: getattr(self, f"max_{c}") for c in METRIC_COLUMNS if getattr(self, f"max_{c}") is not None}
+        return lo, hi
+
+
+class ThrowPublic(BaseModel):
+    """One throw's metrics (the columns the list filters and sorts on)."""
+
+    id: int
+    session_id: int
+    athlete_id: int
+    athlete_name: str
+    team_id: int
+    recorded_at: str
+    index: int
+    start_s: float
+    end_s: float
+    release_s: float | None
+    peak_elbow_varus_torque_nm: float | None
+    peak_shoulder_ir_torque_nm: float | None
+    peak_ir_velocity_dps: float | None
+    peak_elbow_extension_dps: float | None
+    peak_pronation_dps: float | None
+    peak_elbow_force_n: float | None
+    peak_forearm_speed_dps: float | None
+    arm_slot_deg: float | None = Field(description="forearm above horizontal at release, frontal plane, degrees")
+    quality: Literal["ok", "warn", "bad"]
+    flagged: bool = Field(description="has an open (unresolved) flag")
+    analysis_version: str
+
+    @classmethod
+    def of(cls, row: Any) -> "ThrowPublic":
+        r = _row(row)
+        return cls(**{k: r[k] for k in cls.model_fields if k not in ("index", "flagged")}, index=r["idx"],
+                   flagged=bool(r["flagged"]))
+
+
+class FlagPublic(BaseModel):
+    id: int
+    throw_id: int | None
+    session_id: int
+    athlete_id: int
+    source: Literal["rule", "manual"]
+    rule: str | None
+    reason: str
+    value: float | None
+    threshold: float | None
+    created_by: int | None
+    created_at: str
+    resolved_at: str | None
+    resolved_by: int | None
+    resolution_note: str | None
+
+    @classmethod
+    def of(cls, row: Any) -> "FlagPublic":
+        return cls(**{k: row[k] for k in cls.model_fields})
+
+
+class ThrowDetail(BaseModel):
+    """A throw: its metrics, its flags and the full result in the output contract (docs/output_contract.md)."""
+
+    throw: ThrowPublic
+    flags: list[FlagPublic]
+    result: dict
+
+
+class FlagCreate(BaseModel):
+    throw_id: int
+    note: str = Field(min_length=1, max_length=2000)
+
+
+class FlagUpdate(BaseModel):
+    resolved: bool
+    note: str | None = Field(None, max_length=2000)
+
+
+class Message(BaseModel):
+    detail: str

@@ -1,0 +1,241 @@
+"""What runs inside the worker processes: checking an upload, and analysing a session.
+
+Workers never touch the database. They read and write raw files through the
+:class:`~throwlab.store.raw.RawStore` (content-addressed: safe from any process), call the core through its
+one entry point (``load_bundle`` → ``analyze_session``), and return plain picklable values; the server
+process stores them through its single writer. Progress goes to the server through a queue set up by
+:func:`init_worker`.
+
+The worker pool is created by :mod:`throwlab.jobs.runner`; the functions here also run in-process (the demo
+seeding, tests) — without :func:`init_worker` progress is simply not reported.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import os
+import signal
+import tempfile
+import threading
+import time
+import zlib
+from dataclasses import dataclass, replace
+from pathlib import Path, PurePosixPath
+from typing import Any
+
+import throwlab
+from throwlab.formats.errors import InputError
+from throwlab.store.raw import RawStoreConfig
+
+#: The analysis version stored with every result (re-analysis replaces results of older versions).
+ANALYSIS_VERSION = f"throwlab {throwlab.__version__}"
+#: zlib level for stored results: level 1 is ~8x faster than 6 for ~15 % larger blobs.
+RESULT_ZLIB_LEVEL = 1
+
+_state: dict[str, Any] = {}
+
+
+def init_worker(progress_queue: Any, raw_config: RawStoreConfig, stage_delay_s: float, parent_pid: int) -> None:
+    """Pool initializer: keep the progress queue and raw store, import the core, and exit with the parent.
+
+    ``stage_delay_s`` (tests only, ``THROWLAB_TEST_WORKER_STAGE_DELAY_S``) sleeps at every progress stage."""
+    # Ctrl+C reaches the whole process group; the server stops the workers itself
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    _state.update(queue=progress_queue, raw=raw_config.open(), delay=stage_delay_s)
+
+    def watchdog() -> None:  # a worker whose server was killed (kill -9) must not linger
+        while True:
+            if os.getppid() != parent_pid:
+                os._exit(1)
+            time.sleep(0.5)
+
+    threading.Thread(target=watchdog, daemon=True, name="throwlab-parent-watchdog").start()
+    for module in ("throwlab.formats.bundle", "throwlab.formats.results_json", "throwlab.motion.pipeline"):
+        importlib.import_module(module)  # warm: the first job should not pay the imports
+
+
+def warm() -> int:
+    """A no-op task, to start the pool's processes before the first upload; returns the worker's pid."""
+    return os.getpid()
+
+
+def _report(job_id: int | None, stage: str, fraction: float) -> None:
+    q = _state.get("queue")
+    if q is not None and job_id is not None:
+        q.put((job_id, stage, float(fraction)))
+    delay = _state.get("delay", 0.0)
+    if delay and job_id is not None:
+        time.sleep(delay)
+
+
+def _raw_store(raw_config: RawStoreConfig | None):
+    if raw_config is not None:
+        return raw_config.open()
+    return _state["raw"]
+
+
+# ------------------------------------------------------------------------------------------------ uploads
+
+
+@dataclass(frozen=True)
+class ParsedBundle:
+    """A loaded bundle without its bytes: handed from the upload check to the first analysis, so a fresh
+    upload is not parsed twice. Derived data only — re-analysis always reads the raw files again."""
+
+    recording: Any
+    athlete: Any
+    ball_mass_kg: float
+    has_session_json: bool
+
+
+@dataclass(frozen=True)
+class UploadCheck:
+    """A valid upload: its files (name, sha256, size) in the raw store, digest, reader warnings, the bundle's
+    athlete (session.json's, as JSON, or None) and the parsed bundle for the first analysis."""
+
+    files: tuple[tuple[str, str, int], ...]
+    digest: str
+    warnings: tuple[str, ...]
+    athlete_json: dict | None
+    parsed: ParsedBundle
+
+
+def bundle_digest(files: dict[str, str]) -> str:
+    """SHA-256 over the sorted ``name NUL sha256 LF`` lines: the same files give the same digest whether
+    they came as a zip or one by one."""
+    h = hashlib.sha256()
+    for name in sorted(files):
+        h.update(f"{name}\0{files[name]}\n".encode())
+    return h.hexdigest()
+
+
+def safe_member_name(name: str) -> str:
+    """A bundle member name as a relative POSIX path; raises InputError for absolute or escaping names."""
+    pure = PurePosixPath(name.replace("\\", "/"))
+    if not name or pure.is_absolute() or ".." in pure.parts or pure.as_posix() in (".", ""):
+        raise InputError(name or "(unnamed file)", "not an acceptable file name inside a bundle")
+    return pure.as_posix()
+
+
+def _write_tree(root: Path, files: dict[str, bytes]) -> None:
+    for name, content in files.items():
+        out = root / safe_member_name(name)
+        out.parent.mkdir(parents=True, exist_ok=True)
+        out.write_bytes(content)
+
+
+def check_upload(zip_bytes: bytes | None, files: dict[str, bytes] | None, source: str,
+                 raw_config: RawStoreConfig | None = None) -> UploadCheck:
+    """Validate an upload with the reader and, only if it is valid, put its files into the raw store.
+
+    Args:
+        zip_bytes: a bundle ``.zip`` (or None), or
+        files: the bundle's files by name (``upper_arm.csv``, ``forearm.csv``, ``session.json``, …).
+        source: the name the user knows the upload by (for messages), e.g. ``session.zip``.
+        raw_config: where to store; default the pool's store (set by :func:`init_worker`).
+
+    Raises:
+        InputError: whatever ``load_bundle`` finds wrong (file, line, field and a readable reason).
+    """
+    from throwlab.formats.bundle import SESSION_FILE, athlete_to_json, load_bundle
+
+    with tempfile.TemporaryDirectory(prefix="throwlab-upload-") as tmp:
+        if zip_bytes is not None:
+            path = Path(tmp) / (Path(source).name or "bundle.zip")
+            if not path.name.lower().endswith(".zip"):
+                path = path.with_name(path.name + ".zip")
+            path.write_bytes(zip_bytes)
+        else:
+            path = Path(tmp) / "uploaded files"
+            path.mkdir()
+            _write_tree(path, files or {})
+        bundle = load_bundle(path)
+    for name in bundle.raw_files:  # a zip may name members "../x" or "/x"; they could not be written back
+        safe_member_name(name)
+    raw = _raw_store(raw_config)
+    stored = []
+    for name, content in sorted(bundle.raw_files.items()):
+        stored.append((name, raw.put(content), len(content)))
+    digest = bundle_digest({n: s for n, s, _ in stored})
+    has_json = SESSION_FILE in bundle.raw_files
+    return UploadCheck(
+        files=tuple(stored), digest=digest, warnings=bundle.warnings,
+        athlete_json=athlete_to_json(bundle.athlete) if has_json else None,
+        parsed=ParsedBundle(bundle.recording, bundle.athlete, bundle.ball_mass_kg, has_json))
+
+
+# ----------------------------------------------------------------------------------------------- analysis
+
+
+@dataclass(frozen=True)
+class ThrowRow:
+    """One throw ready to insert: metric columns and the compressed contract JSON."""
+
+    metrics: dict[str, Any]
+    result_z: bytes
+
+
+@dataclass(frozen=True)
+class AnalysisOutput:
+    """A session's analysis as the store wants it: the session part of the contract (everything but
+    ``throws``), the throws, the athlete used and the analysis version."""
+
+    session: dict
+    throws: tuple[ThrowRow, ...]
+    handedness: str
+    version: str
+
+
+def _load(files: dict[str, str], raw_config: RawStoreConfig | None):
+    from throwlab.formats.bundle import SESSION_FILE, load_bundle
+
+    raw = _raw_store(raw_config)
+    with tempfile.TemporaryDirectory(prefix="throwlab-job-") as tmp:
+        root = Path(tmp) / "bundle"
+        root.mkdir()
+        _write_tree(root, {name: raw.get(sha) for name, sha in files.items()})
+        b = load_bundle(root)
+    return ParsedBundle(b.recording, b.athlete, b.ball_mass_kg, SESSION_FILE in b.raw_files)
+
+
+def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict | None,
+                 parsed: ParsedBundle | None = None, raw_config: RawStoreConfig | None = None) -> AnalysisOutput:
+    """Analyse one session from its raw files (or from ``parsed``, the upload check's bundle).
+
+    Args:
+        job_id: reported with progress (None: no progress).
+        files: name → sha256 of the session's raw files.
+        athlete_json: the athlete record's body parameters (session.json's ``"athlete"`` format), used when
+            the bundle has no ``session.json``.
+        parsed: the bundle as parsed by :func:`check_upload`, if the server still has it.
+
+    Raises:
+        InputError: the stored files no longer load (e.g. a newer reader is stricter).
+        AnalysisError: the recording cannot be analysed (e.g. no alignment trial).
+        RawDataError: a raw file is missing or damaged.
+    """
+    from throwlab.formats.bundle import athlete_from_json
+    from throwlab.formats.results_json import session_to_dict
+    from throwlab.motion.pipeline import AnalysisSettings, analyze_session
+
+    from .metrics import throw_metrics
+
+    _report(job_id, "loading the files", 0.02)
+    bundle = parsed if parsed is not None else _load(files, raw_config)
+    athlete = bundle.athlete
+    if not bundle.has_session_json and athlete_json is not None:
+        athlete, _ = athlete_from_json(athlete_json, file="athlete record")
+    settings = replace(AnalysisSettings(), ball_mass_kg=bundle.ball_mass_kg)
+
+    def progress(stage: str, fraction: float) -> None:
+        _report(job_id, stage, 0.05 + 0.85 * fraction)
+
+    result = analyze_session(bundle.recording, athlete, settings, progress=progress)
+    _report(job_id, "storing the results", 0.92)
+    doc = session_to_dict(result)
+    throws = tuple(
+        ThrowRow(throw_metrics(th), zlib.compress(json.dumps(th, separators=(",", ":")).encode(), RESULT_ZLIB_LEVEL))
+        for th in doc.pop("throws"))
+    return AnalysisOutput(session=doc, throws=throws, handedness=result.handedness, version=ANALYSIS_VERSION)

@@ -1,0 +1,228 @@
+"""Sessions: upload (checked by the reader in a worker process, then stored in one transaction with its job),
+listing, raw files, re-analysis."""
+
+from __future__ import annotations
+
+import asyncio
+import json
+import sqlite3
+from concurrent.futures.process import BrokenProcessPool
+from dataclasses import dataclass
+from datetime import datetime
+from pathlib import PurePosixPath
+from typing import Any
+
+from throwlab.formats.errors import InputError
+from throwlab.store.db import Database, to_utc_iso, utc_now_iso
+
+from .errors import Conflict, Invalid, NotFound, Unavailable, UnsupportedFile
+from .scope import Scope
+
+#: File types accepted as separate bundle files (the sensor CSVs, session.json / calibration.json, notes).
+BUNDLE_FILE_SUFFIXES = (".csv", ".json", ".txt")
+ZIP_MAGIC = (b"PK\x03\x04", b"PK\x05\x06")
+
+
+@dataclass(frozen=True)
+class UploadedFile:
+    name: str
+    data: bytes
+
+
+def _session_where(scope: Scope) -> tuple[str, tuple]:
+    return scope.athletes_sql("s.athlete_id")
+
+
+SESSION_SELECT = ("SELECT s.*, a.name AS athlete_name, (SELECT count(*) FROM throws t WHERE t.session_id = s.id) "
+                  "AS n_throws, (SELECT max(j.id) FROM jobs j WHERE j.session_id = s.id) AS job_id "
+                  "FROM sessions s JOIN athletes a ON a.id = s.athlete_id")
+
+
+def get_session(db: Any, scope: Scope, session_id: int) -> Any:
+    where, params = _session_where(scope)
+    row = db.execute(f"{SESSION_SELECT} WHERE s.id = ? AND {where}", (session_id, *params)).fetchone()
+    if row is None:
+        raise NotFound(f"session {session_id} not found")
+    return row
+
+
+def list_sessions(db: Any, scope: Scope, limit: int, offset: int, athlete_id: int | None = None,
+                  status: str | None = None, date_from: Any = None, date_to: Any = None) -> tuple[list[Any], int]:
+    where, params = _session_where(scope)
+    conds, args = [where], list(params)
+    if athlete_id is not None:
+        conds.append("s.athlete_id = ?")
+        args.append(athlete_id)
+    if status is not None:
+        conds.append("s.status = ?")
+        args.append(status)
+    if date_from is not None:
+        conds.append("s.recorded_at >= ?")
+        args.append(date_from.isoformat())
+    if date_to is not None:
+        conds.append("s.recorded_at < date(?, '+1 day')")
+        args.append(date_to.isoformat())
+    w = " AND ".join(conds)
+    total = db.execute(f"SELECT count(*) FROM sessions s WHERE {w}", args).fetchone()[0]
+    rows = db.execute(f"{SESSION_SELECT} WHERE {w} ORDER BY s.recorded_at DESC, s.id DESC LIMIT ? OFFSET ?",
+                      (*args, limit, offset)).fetchall()
+    return rows, total
+
+
+def session_files(db: Any, scope: Scope, session_id: int) -> list[Any]:
+    get_session(db, scope, session_id)
+    return db.execute("SELECT name, sha256, size FROM session_files WHERE session_id = ? ORDER BY name",
+                      (session_id,)).fetchall()
+
+
+def session_file(db: Any, raw: Any, scope: Scope, session_id: int, name: str) -> bytes:
+    """One raw file of a session, verbatim."""
+    get_session(db, scope, session_id)
+    row = db.execute("SELECT sha256 FROM session_files WHERE session_id = ? AND name = ?", (session_id, name)).fetchone()
+    if row is None:
+        raise NotFound(f"session {session_id} has no file {name!r}")
+    return raw.get(row["sha256"])
+
+
+def analysis_inputs(db: Database, session_id: int) -> tuple[dict[str, str], dict | None]:
+    """What a job needs to analyse a session: its files (name → sha256) and the athlete's body parameters."""
+    with db.read() as r:
+        files = {row["name"]: row["sha256"] for row in
+                 r.execute("SELECT name, sha256 FROM session_files WHERE session_id = ?", (session_id,))}
+        a = r.execute("SELECT a.body_json FROM sessions s JOIN athletes a ON a.id = s.athlete_id WHERE s.id = ?",
+                      (session_id,)).fetchone()
+    return files, (json.loads(a["body_json"]) if a else None)
+
+
+# ------------------------------------------------------------------------------------------------- upload
+
+
+def _check_file_types(bundle: UploadedFile | None, files: list[UploadedFile]) -> tuple[bytes | None, dict | None, str]:
+    """(zip bytes, separate files, source name) after checking the upload's shape and file types."""
+    if bundle is not None and files:
+        raise Invalid("send either one bundle .zip (field 'bundle') or the separate files (field 'files'), not both")
+    if bundle is None and not files:
+        raise Invalid("no files: send a bundle .zip as 'bundle', or upper_arm.csv, forearm.csv (and optionally "
+                      "session.json) as 'files'")
+    if bundle is not None:
+        name = PurePosixPath(bundle.name.replace("\\", "/")).name or "bundle.zip"
+        if not bundle.data.startswith(ZIP_MAGIC):
+            raise UnsupportedFile(f"{name}: wrong file type — not a .zip file; a session bundle is a .zip holding "
+                                  f"upper_arm.csv and forearm.csv (or send those files themselves as 'files')",
+                                  file=name)
+        return bundle.data, None, name
+    out: dict[str, bytes] = {}
+    for f in files:
+        name = PurePosixPath(f.name.replace("\\", "/")).name
+        if not name:
+            raise Invalid("a file without a name was sent")
+        if not name.lower().endswith(BUNDLE_FILE_SUFFIXES):
+            if f.data.startswith(ZIP_MAGIC):
+                raise UnsupportedFile(f"{name}: a .zip bundle goes in the 'bundle' field, not 'files'", file=name)
+            raise UnsupportedFile(f"{name}: wrong file type — a bundle's files are .csv (the sensors), .json "
+                                  f"(session.json, calibration.json) or .txt", file=name)
+        if name in out:
+            raise Invalid(f"{name} was sent twice")
+        out[name] = f.data
+    return None, out, "uploaded files"
+
+
+def _parse_recorded_at(recorded_at: datetime | None) -> str:
+    if recorded_at is None:
+        return utc_now_iso()
+    return to_utc_iso(recorded_at)
+
+
+async def upload_session(db: Database, runner: Any, scope: Scope, *, athlete_id: int | None,
+                         recorded_at: datetime | None, setup_id: int | None, notes: str,
+                         bundle: UploadedFile | None, files: list[UploadedFile]) -> tuple[Any, Any]:
+    """Check an upload with the reader (in a worker process), then store the session, its files and its job
+    in one transaction. Nothing is stored when anything is wrong.
+
+    Raises:
+        NotFound / Forbidden: the athlete (or setup) is not the user's to add to.
+        UnsupportedFile: not a zip / not a bundle file type.
+        Invalid: what the reader found wrong (``file``, ``line``, ``field`` in ``extra``), or a bad setup.
+        Conflict: these exact files were already uploaded for this athlete (``session_id`` in ``extra``).
+    """
+    when = _parse_recorded_at(recorded_at)
+    zip_bytes, separate, source = _check_file_types(bundle, files)
+
+    def resolve() -> Any:
+        with db.read() as r:
+            aid = athlete_id
+            if aid is None:
+                if scope.user.role != "player":
+                    raise Invalid("athlete_id is required")
+                ids = scope.visible_athlete_ids(r)
+                if len(ids) != 1:
+                    raise Invalid("athlete_id is required" if ids else "your account is not linked to an athlete")
+                aid = ids[0]
+            athlete = scope.require_upload(r, aid)
+            if setup_id is not None:
+                setup = r.execute("SELECT * FROM sensor_setups WHERE id = ? AND athlete_id = ?",
+                                  (setup_id, aid)).fetchone()
+                if setup is None:
+                    raise NotFound(f"sensor setup {setup_id} not found for athlete {aid}")
+                if setup["date"] != when[:10]:
+                    raise Invalid(f"sensor setup {setup_id} is for {setup['date']}; this session was recorded on "
+                                  f"{when[:10]} (a setup is reused only on its own day)")
+            return athlete
+
+    athlete = await asyncio.to_thread(resolve)
+    try:
+        check = await runner.check_upload(zip_bytes, separate, source)
+    except BrokenProcessPool:
+        raise Unavailable("a worker process stopped while checking the upload; please send it again") from None
+    except InputError as exc:
+        raise Invalid(str(exc), file=exc.file, line=exc.line, field=exc.field) from None
+
+    warnings = list(check.warnings)
+    if check.athlete_json is not None and check.athlete_json["handedness"] != athlete["handedness"]:
+        warnings.append(f"session.json says {check.athlete_json['handedness']}-handed but the athlete record says "
+                        f"{athlete['handedness']}-handed; the analysis follows session.json")
+
+    def store() -> tuple[int, int]:
+        with db.write() as w:
+            dup = w.execute("SELECT id FROM sessions WHERE athlete_id = ? AND digest = ?",
+                            (athlete["id"], check.digest)).fetchone()
+            if dup:
+                raise Conflict(f"these files were already uploaded as session {dup['id']}; it is not analysed "
+                               f"again (re-analyse that session instead)", session_id=dup["id"])
+            try:
+                cur = w.execute(
+                    "INSERT INTO sessions (athlete_id, setup_id, recorded_at, source, notes, digest, status, "
+                    "upload_warnings, uploaded_by, created_at) VALUES (?, ?, ?, ?, ?, ?, 'queued', ?, ?, ?)",
+                    (athlete["id"], setup_id, when, f"upload:{source}", notes or "", check.digest,
+                     json.dumps(warnings), scope.user.id, utc_now_iso()))
+            except sqlite3.IntegrityError:
+                raise Conflict("these files were just uploaded by someone else") from None
+            sid = int(cur.lastrowid)
+            w.execute("INSERT INTO session_files (session_id, name, sha256, size) VALUES "
+                      + ", ".join("(?, ?, ?, ?)" for _ in check.files),
+                      [v for name, sha, size in check.files for v in (sid, name, sha, size)])
+            job_id = runner.queue.enqueue(w, sid, scope.user.id)
+            # before the commit: the dispatcher cannot claim the job (it needs the writer) before the hint is there
+            runner.remember(sid, check.parsed)
+        return sid, job_id
+
+    session_id, job_id = await asyncio.to_thread(store)
+    runner.wake()
+
+    def fetch() -> tuple[Any, Any]:
+        with db.read() as r:
+            return get_session(r, scope, session_id), r.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()
+
+    return await asyncio.to_thread(fetch)
+
+
+def reanalyze(w: Any, queue: Any, scope: Scope, session_id: int) -> Any:
+    """Queue a new analysis of a session from its raw files (admin or coach); the results replace the old
+    ones atomically when it finishes. Conflict if an analysis is already queued or running."""
+    s = get_session(w, scope, session_id)
+    scope.require_manage_athlete(w, s["athlete_id"])
+    try:
+        job_id = queue.enqueue(w, session_id, scope.user.id)
+    except sqlite3.IntegrityError:
+        raise Conflict(f"session {session_id} already has an analysis queued or running") from None
+    return w.execute("SELECT * FROM jobs WHERE id = ?", (job_id,)).fetchone()

@@ -1,0 +1,95 @@
+"""Server settings, read from the environment (prefix ``THROWLAB_``) by pydantic-settings.
+
+==============================  ===============================================================================
+variable                        meaning (default)
+==============================  ===============================================================================
+``THROWLAB_DB``                 the SQLite file (``throwlab.db`` in the working directory)
+``THROWLAB_DATA_DIR``           the data folder: raw files, the secret key, the server lock (``<db stem>-data``
+                                beside the database, e.g. ``throwlab-data/``); created on first start
+``THROWLAB_SECRET_KEY``         signs CSRF tokens; when unset, generated once and kept in
+                                ``<data dir>/secret_key`` (mode 0600)
+``THROWLAB_MAX_UPLOAD_MB``      largest request body accepted, MB (200); larger ones get 413
+``THROWLAB_WORKERS``            analysis worker processes (CPU count − 1, at least 1); the pool has one more
+                                process so that upload validation never waits behind an analysis
+``THROWLAB_JOB_LEASE_S``        a running job's lease (30 s), renewed every lease/4 by the server; a job whose
+                                lease ran out (its server died) is queued again
+``THROWLAB_JOB_MAX_ATTEMPTS``   interrupted runs before a job is failed for good (3)
+``THROWLAB_SESSION_HOURS``      browser login lifetime (336 = 14 days)
+``THROWLAB_COOKIE_SECURE``      mark cookies ``Secure`` (false; set it behind HTTPS)
+``THROWLAB_ADMIN_EMAIL``        the first admin, created when the database has no users (``admin@localhost``)
+``THROWLAB_ADMIN_PASSWORD``     their password; when unset, one is generated and printed once at that start
+``THROWLAB_FRONTEND_DIR``       static dashboard served at ``/`` (the repository's ``frontend/`` if it has an
+                                ``index.html``; otherwise ``/`` redirects to ``/docs``)
+``THROWLAB_TEST_WORKER_STAGE_DELAY_S``  **tests only**: the worker sleeps this long at every progress stage of an
+                                analysis (0 = off), so a test can kill the server while a job is running
+==============================  ===============================================================================
+"""
+
+from __future__ import annotations
+
+import os
+import secrets
+from pathlib import Path
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+SECRET_KEY_FILE = "secret_key"
+
+
+def _default_workers() -> int:
+    return max(1, (os.cpu_count() or 2) - 1)
+
+
+class ServerSettings(BaseSettings):
+    """Everything the server reads from its environment; see the module docstring for each variable."""
+
+    model_config = SettingsConfigDict(env_prefix="THROWLAB_", extra="ignore")
+
+    db: Path = Path("throwlab.db")
+    data_dir: Path | None = None
+    secret_key: SecretStr | None = None
+    max_upload_mb: float = Field(200.0, gt=0)
+    workers: int = Field(default_factory=_default_workers, ge=1, le=64)
+    job_lease_s: float = Field(30.0, gt=0.5)
+    job_max_attempts: int = Field(3, ge=1)
+    session_hours: float = Field(24.0 * 14, gt=0)
+    cookie_secure: bool = False
+    admin_email: str = "admin@localhost"
+    admin_password: SecretStr | None = None
+    frontend_dir: Path | None = None
+    test_worker_stage_delay_s: float = Field(0.0, ge=0)
+
+    @property
+    def data_path(self) -> Path:
+        """The data folder (explicit, or ``<db stem>-data`` beside the database)."""
+        if self.data_dir is not None:
+            return self.data_dir
+        return self.db.parent / f"{self.db.stem}-data"
+
+    @property
+    def max_upload_bytes(self) -> int:
+        return int(self.max_upload_mb * 1024 * 1024)
+
+    def prepare(self) -> "ServerSettings":
+        """Create the data folder and the database's folder; return settings with a secret key.
+
+        The key is ``THROWLAB_SECRET_KEY`` if set, else read from ``<data dir>/secret_key``, else generated
+        there (created with mode 0600, never overwritten)."""
+        self.data_path.mkdir(parents=True, exist_ok=True)
+        self.db.parent.mkdir(parents=True, exist_ok=True)
+        if self.secret_key is not None and self.secret_key.get_secret_value():
+            return self
+        path = self.data_path / SECRET_KEY_FILE
+        if not path.exists():
+            try:
+                fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
+            except FileExistsError:
+                pass
+            else:
+                with os.fdopen(fd, "w") as f:
+                    f.write(secrets.token_urlsafe(48) + "\n")
+        key = path.read_text().strip()
+        if not key:
+            raise RuntimeError(f"{path} is empty; delete it to generate a new secret key")
+        return self.model_copy(update={"secret_key": SecretStr(key)})

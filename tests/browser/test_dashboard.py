@@ -1,0 +1,168 @@
+"""Layer 6 for the dashboard: a real server (uvicorn, SQLite file, demo data) and Debian's Chromium driven by
+playwright. Screenshots of every page go to $THROWLAB_SCREENSHOTS (default: the test's tmp folder)."""
+
+from __future__ import annotations
+
+import os
+import re
+import shutil
+from pathlib import Path
+
+import httpx
+import numpy as np
+import pytest
+
+from tests.server.conftest import ServerProcess, wait_for
+
+CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
+PASSWORD = "demo-password-1"
+ARGS = ["--no-sandbox", "--disable-gpu", "--use-gl=swiftshader", "--enable-unsafe-swiftshader",
+        "--disable-background-networking", "--disable-component-update", "--disable-sync", "--no-first-run"]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory):
+    from throwlab.demo import seed_demo
+    from throwlab.settings import ServerSettings
+
+    root = tmp_path_factory.mktemp("browser")
+    db = root / "throwlab.db"
+    seed_demo(ServerSettings(db=db), PASSWORD, progress=lambda msg: None)
+    srv = ServerProcess(root, THROWLAB_WORKERS="1").start()
+    yield srv
+    srv.stop()
+
+
+@pytest.fixture(scope="module")
+def shots(tmp_path_factory) -> Path:
+    out = Path(os.environ.get("THROWLAB_SCREENSHOTS") or tmp_path_factory.mktemp("screens"))
+    out.mkdir(parents=True, exist_ok=True)
+    return out
+
+
+@pytest.fixture(scope="module")
+def browser():
+    from playwright.sync_api import sync_playwright
+
+    with sync_playwright() as p:
+        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
+        yield b
+        b.close()
+
+
+def login(browser, server, email):
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page.goto(f"{server.url}/#/login")
+    page.fill("#email", email)
+    page.fill("#password", PASSWORD)
+    page.click("button[type=submit]")
+    page.wait_for_selector("header.top:not([hidden])")
+    return page
+
+
+def test_coach_sees_roster_athlete_trends_session_and_throw(browser, server, shots):
+    page = login(browser, server, "coach1@demo")
+    page.wait_for_selector("table tbody tr.link")
+    assert page.locator("table tbody tr.link").count() == 4
+    page.screenshot(path=shots / "roster.png", full_page=True)
+    page.locator("table tbody tr.link").first.click()
+    page.wait_for_selector("#c-varus .main-svg")
+    assert page.locator(".js-plotly-plot").count() == 3
+    page.screenshot(path=shots / "athlete.png", full_page=True)
+    page.locator("table tbody tr.link").first.click()            # a session
+    page.wait_for_selector("table tbody tr.link svg.strip")
+    page.screenshot(path=shots / "session.png", full_page=True)
+    page.locator("table tbody tr.link").first.click()            # a throw
+    page.wait_for_selector("#c-rot .main-svg")
+    page.wait_for_selector("#c-load .main-svg")
+    frame = page.frame_locator("#viewer")
+    frame.locator("canvas").first.wait_for(timeout=60000)
+    page.wait_for_timeout(4000)   # the recording loads and plays
+    png = page.locator("#viewer").screenshot()
+    page.screenshot(path=shots / "throw.png", full_page=True)
+    (shots / "throw_3d.png").write_bytes(png)
+    assert _non_blank(png) > 0.01
+
+
+def _non_blank(png: bytes) -> float:
+    """Share of the screenshot's pixels that are not (near) the white background."""
+    import io
+
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(io.BytesIO(png)).convert("RGB"), dtype=np.int32)
+    return float(np.mean(rgb.min(axis=2) < 235))
+
+
+def test_upload_a_bundle_and_watch_its_throws_appear(browser, server, shots, tmp_path):
+    from throwlab.formats.bundle import write_bundle
+    from throwlab.motion.simulate import SimulationSettings, simulate_session
+
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=2, seed=77))
+    bundle = tmp_path / "bullpen.zip"
+    write_bundle(bundle, sim.recording, sim.athlete)
+    page = login(browser, server, "coach1@demo")
+    page.goto(f"{server.url}/#/upload")
+    page.wait_for_selector("#athlete option", state="attached")
+    page.set_input_files("#files", str(bundle))
+    page.screenshot(path=shots / "upload.png", full_page=True)
+    page.click("#go")
+    page.wait_for_url(re.compile(r".*#/sessions/\d+$"))
+    page.wait_for_selector("table tbody tr.link", timeout=120000)
+    assert page.locator("table tbody tr.link").count() == 2
+    page.screenshot(path=shots / "session_uploaded.png", full_page=True)
+
+
+def test_a_bad_file_gets_a_readable_error(browser, server, tmp_path):
+    bad = tmp_path / "upper_arm.csv"
+    bad.write_text("Time (s),Gyroscope X (rad/s)\n0,1\n")
+    page = login(browser, server, "coach1@demo")
+    page.goto(f"{server.url}/#/upload")
+    page.wait_for_selector("#athlete option", state="attached")
+    page.set_input_files("#files", str(bad))
+    page.click("#go")
+    page.wait_for_selector(".error")
+    assert "upper_arm.csv" in page.inner_text(".error")
+
+
+def test_staff_flags_a_throw_and_finds_it_in_the_queue(browser, server, shots):
+    page = login(browser, server, "staff1@demo")
+    page.goto(f"{server.url}/#/roster")
+    page.wait_for_selector("table tbody tr.link")
+    page.locator("table tbody tr.link").nth(1).click()
+    page.wait_for_selector("#c-varus .main-svg")
+    page.locator("table tbody tr.link").first.click()
+    page.wait_for_selector("table tbody tr.link svg.strip")
+    page.locator("table tbody tr.link").last.click()
+    page.wait_for_selector("#flag")
+    note = "elbow felt tight after this one"
+    page.fill("#note", note)
+    page.click("#flag")
+    page.wait_for_selector("[data-unflag]")
+    page.goto(f"{server.url}/#/flags")
+    page.wait_for_selector("table tbody tr.link")
+    assert note in page.inner_text("table")
+    page.screenshot(path=shots / "flags.png", full_page=True)
+
+
+def test_a_player_sees_only_their_own_data(browser, server, shots):
+    page = login(browser, server, "player1@demo")
+    page.wait_for_selector("#c-varus .main-svg")
+    page.screenshot(path=shots / "player_home.png", full_page=True)
+    mine = int(re.search(r"#/athletes/(\d+)", page.url).group(1))
+    # another athlete's page and throw: "not found" in the UI and 404 from the API
+    coach = httpx.Client(base_url=server.url + "/api/v1")
+    r = coach.post("/auth/login", json={"email": "coach1@demo", "password": PASSWORD})
+    others = [a["id"] for a in coach.get("/athletes").json()["items"] if a["id"] != mine]
+    other_throw = coach.get("/throws", params={"athlete_id": others[0], "limit": 1}).json()["items"][0]["id"]
+    page.goto(f"{server.url}/#/athletes/{others[0]}")
+    page.wait_for_selector(".error")
+    assert "Not found" in page.inner_text(".error")
+    page.goto(f"{server.url}/#/throws/{other_throw}")
+    page.wait_for_selector(".error")
+    cookies = {c["name"]: c["value"] for c in page.context.cookies()}
+    api = httpx.Client(base_url=server.url + "/api/v1", cookies=cookies)
+    assert api.get(f"/athletes/{others[0]}").status_code == 404
+    assert api.get(f"/throws/{other_throw}").status_code == 404
+    assert api.get(f"/dashboard/throws/{other_throw}").status_code == 404
+    assert r.status_code == 200
