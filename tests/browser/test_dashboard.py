@@ -149,6 +149,11 @@ def test_a_player_sees_only_their_own_data(browser, server, shots):
     page = login(browser, server, "player1@demo")
     page.wait_for_selector("#c-varus .main-svg")
     page.screenshot(path=shots / "player_home.png", full_page=True)
+    page.set_viewport_size({"width": 820, "height": 1180})   # a tablet, portrait: no sideways scrolling
+    page.wait_for_timeout(500)
+    assert page.evaluate("document.documentElement.scrollWidth") <= 821
+    page.screenshot(path=shots / "player_home_tablet.png", full_page=True)
+    page.set_viewport_size({"width": 1280, "height": 900})
     mine = int(re.search(r"#/athletes/(\d+)", page.url).group(1))
     # another athlete's page and throw: "not found" in the UI and 404 from the API
     coach = httpx.Client(base_url=server.url + "/api/v1")
