@@ -25,6 +25,11 @@ def _r(x: np.ndarray, decimals: int) -> list:
     return np.round(np.asarray(x, dtype=float), decimals).tolist()
 
 
+def _f(x: float, decimals: int) -> float | None:
+    """A rounded float, or None (JSON null) for NaN (e.g. trial diagnostics of a reused alignment)."""
+    return None if not np.isfinite(x) else round(float(x), decimals)
+
+
 def _wxyz(R: np.ndarray) -> np.ndarray:
     """(N, 4) scalar-first unit quaternions of rotations (N, 3, 3), sign-continuous in time."""
     q = Rotation.from_matrix(R).as_quat()[:, [3, 0, 1, 2]]
@@ -91,9 +96,12 @@ def session_to_dict(res: SessionResult) -> dict:
     return {
         "sample_rate_hz": round(res.sample_rate_hz, 6),
         "handedness": res.handedness,
-        "alignment": {seg: {"R_seg_imu": _r(a.R_seg_imu, 9), "axis_share": round(a.axis_share, 4),
-                            "axis_tilt_deg": round(a.axis_tilt_deg, 3), "amplitude_deg": round(a.amplitude_deg, 2)}
+        "alignment": {seg: {"R_seg_imu": _r(a.R_seg_imu, 9), "axis_share": _f(a.axis_share, 4),
+                            "axis_tilt_deg": _f(a.axis_tilt_deg, 3), "amplitude_deg": _f(a.amplitude_deg, 2),
+                            "magnetic_reference_g_ut": None if res.magnetic_reference_g_ut.get(seg) is None
+                            else _r(res.magnetic_reference_g_ut[seg], 4)}
                       for seg, a in res.alignment.items()},
+        "alignment_source": res.alignment_source,
         "still_windows_s": [[round(a, 6), round(b, 6)] for a, b in res.still_windows_s],
         "warnings": list(res.warnings),
         "throws": [throw_to_dict(th) for th in res.throws],

@@ -19,6 +19,7 @@ Database calls go through ``asyncio.to_thread`` so the event loop never waits on
 from __future__ import annotations
 
 import asyncio
+import functools
 import logging
 import multiprocessing
 import os
@@ -44,7 +45,7 @@ log = logging.getLogger("throwlab.jobs")
 MAX_HINTS = 4
 
 StoreResults = Callable[[Any, Job, worker.AnalysisOutput], None]
-LoadInputs = Callable[[Job], tuple[dict[str, str], dict | None]]
+LoadInputs = Callable[[Job], tuple[dict[str, str], dict | None, dict | None]]  # files, body, setup alignment
 
 
 class JobRunner:
@@ -216,9 +217,10 @@ class JobRunner:
 
         loop = asyncio.get_running_loop()
         try:
-            files, athlete_json = await asyncio.to_thread(self.load_inputs, job)
+            files, athlete_json, prior = await asyncio.to_thread(self.load_inputs, job)
             parsed = self._take_hint(job.session_id) if job.attempts == 1 else None
-            out = await loop.run_in_executor(self._pool, worker.run_analysis, job.id, files, athlete_json, parsed)
+            out = await loop.run_in_executor(self._pool, functools.partial(worker.run_analysis, prior_alignment=prior),
+                                             job.id, files, athlete_json, parsed)
             done = await asyncio.to_thread(self.queue.finish, job.id, self.owner,
                                            lambda tx: self.store_results(tx, job, out))
             if not done:

@@ -201,7 +201,8 @@ def _load(files: dict[str, str], raw_config: RawStoreConfig | None):
 
 
 def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict | None,
-                 parsed: ParsedBundle | None = None, raw_config: RawStoreConfig | None = None) -> AnalysisOutput:
+                 parsed: ParsedBundle | None = None, raw_config: RawStoreConfig | None = None,
+                 prior_alignment: dict | None = None) -> AnalysisOutput:
     """Analyse one session from its raw files (or from ``parsed``, the upload check's bundle).
 
     Args:
@@ -210,6 +211,8 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
         athlete_json: the athlete record's body parameters (session.json's ``"athlete"`` format), used when
             the bundle has no ``session.json``.
         parsed: the bundle as parsed by :func:`check_upload`, if the server still has it.
+        prior_alignment: the sensor setup's alignment (the output contract's ``alignment`` object of an earlier
+            session), reused only when this recording has no alignment trial of its own.
 
     Raises:
         InputError: the stored files no longer load (e.g. a newer reader is stricter).
@@ -218,7 +221,7 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
     """
     from throwlab.formats.bundle import athlete_from_json
     from throwlab.formats.results_json import session_to_dict
-    from throwlab.motion.pipeline import AnalysisSettings, analyze_session
+    from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment, analyze_session
 
     from .metrics import throw_metrics
 
@@ -232,7 +235,11 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
     def progress(stage: str, fraction: float) -> None:
         _report(job_id, stage, 0.05 + 0.85 * fraction)
 
-    result = analyze_session(bundle.recording, athlete, settings, progress=progress)
+    prior = None
+    if prior_alignment and all(prior_alignment.get(k, {}).get("R_seg_imu") for k in ("upper_arm", "forearm")):
+        prior = PriorAlignment({k: v["R_seg_imu"] for k, v in prior_alignment.items()},
+                               {k: v.get("magnetic_reference_g_ut") for k, v in prior_alignment.items()})
+    result = analyze_session(bundle.recording, athlete, settings, progress=progress, prior=prior)
     _report(job_id, "storing the results", 0.92)
     doc = session_to_dict(result)
     throws = tuple(

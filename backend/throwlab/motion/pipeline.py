@@ -108,7 +108,7 @@ class _ImuContext:
     imu: ImuRecording
     alignment: Alignment
     mag_ref_g: np.ndarray | None
-    gyro_R_at_still: Callable[[], dict[int, np.ndarray]]   # lazily: only without a usable magnetometer
+    gyro_R_at_still: Callable[[], dict[int, np.ndarray] | None]   # lazily: only without a usable magnetometer
 
 
 def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings, trim: int
@@ -127,8 +127,11 @@ def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings,
             return triad(up, m, UP, ctx.mag_ref_g), "magnetometer", None
         warning = (f"magnetic field at the set position differs from the alignment reading (inclination "
                    f"{dip:.0f}° vs {dip_ref:.0f}°, strength ×{norm_ratio:.2f}): heading from the gyroscope instead")
-    R = ctx.gyro_R_at_still()[pre.i0]
-    return R, "gyroscope", warning
+    propagated = ctx.gyro_R_at_still()
+    if propagated is None:  # a reused alignment: nothing to propagate from, the magnetometer is all there is
+        return triad(up, m, UP, ctx.mag_ref_g), "magnetometer", (
+            f"{warning.split(':')[0]}: heading from it all the same (no alignment trial in this session)")
+    return propagated[pre.i0], "gyroscope", warning
 
 
 @dataclass(frozen=True)
@@ -302,14 +305,68 @@ def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], c
         release_s=release_s, quality=quality)
 
 
+def _context_from_trial(name: str, imu: ImuRecording, layout: SessionLayout, settings: AnalysisSettings,
+                        trim: int, warnings: list[str]) -> _ImuContext:
+    """Alignment and magnetic reference from this session's own alignment trial."""
+    reps = layout.reps
+    gyr = imu.gyr_rps[reps.i0:reps.i1] - _bias_series(imu, layout.neutral, layout.neutral_after,
+                                                       reps.i0, reps.i1, trim)
+    al = align_imu(imu.acc_mps2[_interior(layout.neutral, trim)], imu.t_s[reps.i0:reps.i1], gyr,
+                   name=f"{name.replace('_', ' ')} sensor")
+    if al.axis_share < 0.9 or al.axis_tilt_deg > 15.0:
+        warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor was not a clean sagittal "
+                        f"flexion (share {al.axis_share:.2f}, axis tilt {al.axis_tilt_deg:.0f}°)")
+    use_mag = settings.use_magnetometer and imu.mag_ut is not None and \
+        float(np.linalg.norm(_mean(imu.mag_ut, layout.neutral, trim))) > 1.0  # µT: a live magnetometer
+    # in the neutral posture R_g_seg = I, so R_g_imu = R_seg_imu (ERRATA §3.4.1)
+    mag_ref = al.R_seg_imu @ _mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
+    stills = layout.stills[layout.stills.index(layout.neutral):]
+
+    @functools.cache
+    def gyro_heading() -> dict[int, np.ndarray]:
+        return {w.i0: R for w, R in zip(stills, gyro_attitudes_at_stills(imu, stills, al.R_seg_imu, trim))}
+
+    return _ImuContext(imu, al, mag_ref, gyro_heading)
+
+
+def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", mirrored: bool) -> _ImuContext:
+    """An earlier session's alignment and magnetic reference (same sensors, same day): the heading must come
+    from the magnetometer, as there is no neutral posture in this recording to propagate from."""
+    R = np.asarray(prior.R_seg_imu[name], dtype=float)
+    m = prior.magnetic_reference_g_ut.get(name)
+    if imu.mag_ut is None or m is None:
+        raise AnalysisError(
+            "this session has no alignment trial of its own, and reusing an earlier one needs the "
+            "magnetometer (to know where the sensors point): record the alignment trial at the start")
+    m = np.asarray(m, dtype=float)
+    if mirrored:
+        R, m = mirror_rotation(R), mirror_points(m)
+    return _ImuContext(imu, Alignment(R, float("nan"), float("nan"), float("nan")), m, lambda: None)
+
+
+@dataclass(frozen=True)
+class PriorAlignment:
+    """An earlier session's alignment, to reuse when a recording has no alignment trial of its own (the same
+    sensors on the same athlete, straps untouched — a sensor setup of the day). As a SessionResult reports
+    them: ``R_seg_imu[imu]`` (3, 3) and ``magnetic_reference_g_ut[imu]`` (3,) µT, physical frames."""
+
+    R_seg_imu: dict[str, np.ndarray]
+    magnetic_reference_g_ut: dict[str, np.ndarray | None]
+
+    @classmethod
+    def of(cls, result: "SessionResult") -> "PriorAlignment":
+        return cls({k: a.R_seg_imu for k, a in result.alignment.items()}, dict(result.magnetic_reference_g_ut))
+
+
 def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
-                    settings: AnalysisSettings = AnalysisSettings(), progress: Progress | None = None
-                    ) -> SessionResult:
+                    settings: AnalysisSettings = AnalysisSettings(), progress: Progress | None = None,
+                    prior: PriorAlignment | None = None) -> SessionResult:
     """Analyse a protocol session: find the alignment trial and every throw, and reconstruct each throw.
 
     recording: both IMUs on one clock (SI units); athlete: segment parameters and handedness.
-    progress: optional ``callback(stage, fraction 0–1)``. Raises AnalysisError (a readable message) when the
-    recording cannot be analysed.
+    progress: optional ``callback(stage, fraction 0–1)``. prior: an earlier session's alignment of the same
+    setup, used only when this recording has no alignment trial (its own trial always wins). Raises
+    AnalysisError (a readable message) when the recording cannot be analysed.
     """
     report = progress or (lambda stage, fraction: None)
     fs = recording.upper_arm.fs_hz
@@ -320,32 +377,20 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     rec = mirror_arm(recording) if mirrored else recording
     body = mirror_athlete(athlete) if mirrored else athlete
     report("finding still periods and throws", 0.0)
-    layout = session_layout(rec, settings.segmentation)
+    layout = session_layout(rec, settings.segmentation, alignment_optional=prior is not None)
     trim = int(round(settings.still_trim_s * fs))
     report("aligning sensors to the arm", 0.1)
-    ctx: dict[str, _ImuContext] = {}
     warnings: list[str] = []
-    alignment: dict[str, Alignment] = {}
-    for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm)):
-        reps = layout.reps
-        gyr = imu.gyr_rps[reps.i0:reps.i1] - _bias_series(imu, layout.neutral, layout.neutral_after,
-                                                           reps.i0, reps.i1, trim)
-        al = align_imu(imu.acc_mps2[_interior(layout.neutral, trim)], imu.t_s[reps.i0:reps.i1], gyr,
-                       name=f"{name.replace('_', ' ')} sensor")
-        if al.axis_share < 0.9 or al.axis_tilt_deg > 15.0:
-            warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor was not a clean sagittal "
-                            f"flexion (share {al.axis_share:.2f}, axis tilt {al.axis_tilt_deg:.0f}°)")
-        alignment[name] = al
-        use_mag = settings.use_magnetometer and imu.mag_ut is not None and \
-            float(np.linalg.norm(_mean(imu.mag_ut, layout.neutral, trim))) > 1.0  # µT: a live magnetometer
-        mag_ref = al.R_seg_imu @ _mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
-        stills = layout.stills[layout.stills.index(layout.neutral):]
-
-        @functools.cache
-        def gyro_heading(imu=imu, al=al, stills=stills) -> dict[int, np.ndarray]:
-            return {w.i0: R for w, R in zip(stills, gyro_attitudes_at_stills(imu, stills, al.R_seg_imu, trim))}
-
-        ctx[name] = _ImuContext(imu, al, mag_ref, gyro_heading)
+    if layout.neutral is not None:
+        ctx = {name: _context_from_trial(name, imu, layout, settings, trim, warnings)
+               for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
+        source = "alignment trial"
+    else:
+        ctx = {name: _context_from_prior(name, imu, prior, mirrored)
+               for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
+        source = "reused"
+        warnings.append("no alignment trial in this session: the alignment of an earlier session with the same "
+                        "sensor setup was reused")
     if not layout.throws:
         warnings.append("no throws found: a throw starts from at least 1 s standing still and is much faster "
                         "than the moves between postures")
@@ -361,10 +406,14 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
         throws.append(_analyze_throw(layout, j, ctx, clipped, body, settings, fs, mirrored))
     report("done", 1.0)
     t = recording.t_s
-    if mirrored:
+    alignment = {k: c.alignment for k, c in ctx.items()}
+    mag_refs = {k: c.mag_ref_g for k, c in ctx.items()}
+    if mirrored:  # report in the athlete's own (physical) frames
         alignment = {k: Alignment(mirror_rotation(a.R_seg_imu), a.axis_share, a.axis_tilt_deg, a.amplitude_deg)
                      for k, a in alignment.items()}
+        mag_refs = {k: None if m is None else mirror_points(m) for k, m in mag_refs.items()}
     return SessionResult(
-        sample_rate_hz=fs, handedness=athlete.handedness, alignment=alignment,
+        sample_rate_hz=fs, handedness=athlete.handedness, alignment=alignment, alignment_source=source,
+        magnetic_reference_g_ut=mag_refs,
         still_windows_s=tuple((float(t[w.i0]), float(t[w.i1 - 1])) for w in layout.stills),
         throws=tuple(throws), warnings=tuple(warnings))

@@ -72,6 +72,8 @@ class SessionResult:
     sample_rate_hz: float
     handedness: str
     alignment: dict[str, Alignment]
+    alignment_source: str                                    # "alignment trial" or "reused"
+    magnetic_reference_g_ut: dict[str, np.ndarray | None]   # per IMU, global frame, read in the neutral posture
     still_windows_s: tuple[tuple[float, float], ...]
     throws: tuple[ThrowResult, ...]
     warnings: tuple[str, ...]

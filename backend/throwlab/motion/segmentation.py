@@ -71,9 +71,9 @@ class SessionLayout:
     """Where the protocol's parts lie (sample indices)."""
 
     stills: tuple[Window, ...]
-    neutral: Window                   # the first still: neutral posture
-    reps: Window                      # the flexion/extension repetitions
-    neutral_after: Window             # the still after them
+    neutral: Window | None            # the first still: neutral posture (None: no alignment trial)
+    reps: Window | None               # the flexion/extension repetitions
+    neutral_after: Window | None      # the still after them
     throws: tuple[Window, ...]        # motion of each throw (between its stills)
     before: tuple[Window, ...]        # the still window before each throw (set position)
     after: tuple[Window, ...]         # the still window after each throw
@@ -143,17 +143,15 @@ def _looks_like_reps(rec: ArmRecording, reps: Window, neutral: Window, settings:
     return True
 
 
-def session_layout(rec: ArmRecording, settings: SegmentationSettings = SegmentationSettings()) -> SessionLayout:
-    """Find the neutral stand, the alignment repetitions and every throw. Raises AnalysisError when the
-    recording does not follow the protocol, saying what is missing."""
+def _alignment_trial(rec: ArmRecording, stills: tuple[Window, ...], settings: SegmentationSettings
+                     ) -> tuple[Window, Window, int] | str:
+    """(neutral, reps, index of the still after the reps), or what is missing, in a coach's words."""
     fs = rec.upper_arm.fs_hz
-    stills, g_thr, a_thr = still_windows(rec, settings.still)
     t = rec.t_s
     if not stills or t[stills[0].i0] - t[0] > settings.neutral_search_s or \
             stills[0].n < settings.neutral_min_s * fs:
-        raise AnalysisError(
-            "no alignment trial found: the session must start with at least 3 s standing still in the "
-            "neutral posture (arm hanging, elbow straight, palm forward, facing the target)")
+        return ("no alignment trial found: the session must start with at least 3 s standing still in the "
+                "neutral posture (arm hanging, elbow straight, palm forward, facing the target)")
     neutral = stills[0]
     ref = [_unit_mean(i.acc_mps2[neutral.i0:neutral.i1]) for i in (rec.upper_arm, rec.forearm)]
     cos_tol = np.cos(np.radians(settings.neutral_return_deg))
@@ -167,10 +165,28 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
         back = next((k for k, w in enumerate(stills[1:], start=1)
                      if w.i0 - neutral.i1 >= settings.reps_min_s * fs), None)
     if back is None or not _looks_like_reps(rec, Window(neutral.i1, stills[back].i0), neutral, settings):
-        raise AnalysisError(
-            "no alignment repetitions found: after the neutral stand, raise the straight arm forward and "
-            "lower it 5 times in the sagittal plane, then stand still in the neutral posture again")
-    reps = Window(neutral.i1, stills[back].i0)
+        return ("no alignment repetitions found: after the neutral stand, raise the straight arm forward and "
+                "lower it 5 times in the sagittal plane, then stand still in the neutral posture again")
+    return neutral, Window(neutral.i1, stills[back].i0), back
+
+
+def session_layout(rec: ArmRecording, settings: SegmentationSettings = SegmentationSettings(),
+                   alignment_optional: bool = False) -> SessionLayout:
+    """Find the neutral stand, the alignment repetitions and every throw. Raises AnalysisError when the
+    recording does not follow the protocol, saying what is missing — unless ``alignment_optional`` (the
+    alignment of an earlier session of the day is reused): then a recording without its own trial has
+    ``neutral = reps = neutral_after = None`` and its throws are looked for from the first still on."""
+    stills, g_thr, a_thr = still_windows(rec, settings.still)
+    trial = _alignment_trial(rec, stills, settings)
+    if isinstance(trial, str):
+        if not alignment_optional:
+            raise AnalysisError(trial)
+        if not stills:
+            raise AnalysisError("no still periods found: each throw starts from at least 1 s standing still")
+        neutral = reps = None
+        back = 0
+    else:
+        neutral, reps, back = trial
     w_fa = rec.forearm.gyr_rps
     throws, before, after, peaks = [], [], [], []
     cands = []
@@ -186,5 +202,5 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
             before.append(a)
             after.append(b)
             peaks.append(peak)
-    return SessionLayout(stills, neutral, reps, stills[back], tuple(throws), tuple(before), tuple(after),
-                         tuple(peaks), g_thr, a_thr)
+    return SessionLayout(stills, neutral, reps, stills[back] if neutral is not None else None, tuple(throws),
+                         tuple(before), tuple(after), tuple(peaks), g_thr, a_thr)

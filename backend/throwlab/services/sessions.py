@@ -84,14 +84,18 @@ def session_file(db: Any, raw: Any, scope: Scope, session_id: int, name: str) ->
     return raw.get(row["sha256"])
 
 
-def analysis_inputs(db: Database, session_id: int) -> tuple[dict[str, str], dict | None]:
-    """What a job needs to analyse a session: its files (name → sha256) and the athlete's body parameters."""
+def analysis_inputs(db: Database, session_id: int) -> tuple[dict[str, str], dict | None, dict | None]:
+    """What a job needs to analyse a session: its files (name → sha256), the athlete's body parameters, and
+    the alignment of its sensor setup (from the setup's first analysed session; used only if this recording
+    has no alignment trial of its own)."""
     with db.read() as r:
         files = {row["name"]: row["sha256"] for row in
                  r.execute("SELECT name, sha256 FROM session_files WHERE session_id = ?", (session_id,))}
-        a = r.execute("SELECT a.body_json FROM sessions s JOIN athletes a ON a.id = s.athlete_id WHERE s.id = ?",
-                      (session_id,)).fetchone()
-    return files, (json.loads(a["body_json"]) if a else None)
+        a = r.execute("SELECT a.body_json, st.alignment_json FROM sessions s JOIN athletes a ON a.id = s.athlete_id "
+                      "LEFT JOIN sensor_setups st ON st.id = s.setup_id WHERE s.id = ?", (session_id,)).fetchone()
+    if a is None:
+        return files, None, None
+    return files, json.loads(a["body_json"]), (json.loads(a["alignment_json"]) if a["alignment_json"] else None)
 
 
 # ------------------------------------------------------------------------------------------------- upload
