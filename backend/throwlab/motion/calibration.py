@@ -118,10 +118,16 @@ def apply_calibration(rec: ImuRecording, cal: ImuCalibration) -> ImuRecording:
     Returns:
         ImuRecording with the same times and calibrated (N, 3) rad/s, m/s², µT.
     """
+    return map_sensors(rec, cal, "apply")
+
+
+def map_sensors(rec: ImuRecording, cal: ImuCalibration, how: str) -> ImuRecording:
+    """Each sensor of ``rec`` through its section of ``cal``: ``how`` = "apply" (raw → calibrated) or
+    "invert" (calibrated → raw); new arrays, a missing section or sensor passes through unchanged."""
     def one(x: np.ndarray | None, c: SensorCalibration | None) -> np.ndarray | None:
         if x is None:
             return None
-        return np.array(x, dtype=float) if c is None else c.apply(x)
+        return np.array(x, dtype=float) if c is None else getattr(c, how)(x)
 
     return ImuRecording(np.array(rec.t_s, dtype=float), one(rec.gyr_rps, cal.gyroscope),
                         one(rec.acc_mps2, cal.accelerometer), one(rec.mag_ut, cal.magnetometer))

@@ -24,7 +24,7 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from .calibration import AXES, ImuCalibration, SensorCalibration
+from .calibration import AXES, ImuCalibration, SensorCalibration, map_sensors
 from .recording import STANDARD_GRAVITY_MPS2, ImuRecording
 
 DEG = np.pi / 180.0
@@ -80,13 +80,7 @@ def corrupt(rec: ImuRecording, truth: ImuCalibration) -> ImuRecording:
     Returns:
         The raw recording (new arrays): ``raw = M⁻¹ · clean + offset`` per sensor, no noise.
     """
-    def one(x: np.ndarray | None, c: SensorCalibration | None) -> np.ndarray | None:
-        if x is None:
-            return None
-        return np.array(x, dtype=float) if c is None else c.invert(x)
-
-    return ImuRecording(np.array(rec.t_s, dtype=float), one(rec.gyr_rps, truth.gyroscope),
-                        one(rec.acc_mps2, truth.accelerometer), one(rec.mag_ut, truth.magnetometer))
+    return map_sensors(rec, truth, "invert")
 
 
 @dataclass(frozen=True)
