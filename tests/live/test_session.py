@@ -1,32 +1,136 @@
-"""Online analysis: a simulated session streamed line by line (through the protocol parser, in chunks) yields
-each throw once, as soon as its after-still is long enough, with the numbers of the offline analysis."""
+"""Online analysis: a simulated session streamed line by line (through the protocol parser, in chunks of about
+20 ms of data, as a device delivers them) yields each throw once, as soon as its after-still is long enough,
+with the numbers of the offline analysis; the work per check stays bounded by the tail; the live pose follows
+the simulator's true arm."""
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
 from throwlab.live.protocol import LineParser, recording_to_lines
-from throwlab.live.session import LiveAnalyzer
-from throwlab.motion.pipeline import analyze_session
+from throwlab.live.session import READY, WAITING, LiveAnalyzer, LiveSettings
+from throwlab.motion.pipeline import PriorAlignment, analyze_session
+from throwlab.motion.recording import ArmRecording
 from throwlab.motion.simulate import SimulationSettings, simulate_session
 
+PEAK_KEYS = ("elbow_varus_torque_nm", "shoulder_internal_rotation_torque_nm", "upper_arm_internal_rotation_dps",
+             "elbow_extension_dps", "forearm_pronation_dps", "shoulder_force_n")
 
-@pytest.mark.parametrize("handedness", ["right", "left"])
-def test_streamed_session_gives_the_offline_throws(handedness):
-    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=3, seed=95, handedness=handedness))
-    offline = analyze_session(sim.recording, sim.athlete)
-    parser, live = LineParser(), LiveAnalyzer(sim.athlete)
-    stream = b"".join(recording_to_lines(sim.recording.upper_arm, sim.recording.forearm))
-    seen_at = []
-    for i in range(0, len(stream), 8192):  # ~40 samples of both sensors per chunk
-        for th in live.feed(parser.feed(stream[i:i + 8192])):
-            seen_at.append((th, live.recording().t_s[-1]))
+
+def stream_of(rec: ArmRecording) -> bytes:
+    return b"".join(recording_to_lines(rec.upper_arm, rec.forearm))
+
+
+def feed_all(live: LiveAnalyzer, stream: bytes, seconds: float, per_chunk_s: float = 0.02, on_chunk=None):
+    """Feed ``stream`` in chunks of about ``per_chunk_s`` of data; returns [(throw, data time when seen)]."""
+    parser, seen = LineParser(), []
+    chunk = max(256, int(len(stream) * per_chunk_s / seconds))
+    for i in range(0, len(stream), chunk):
+        for th in live.feed(parser.feed(stream[i:i + chunk])):
+            seen.append((th, float(live.recording().t_s[-1])))
+        if on_chunk is not None:
+            on_chunk(live)
     assert parser.stats.n_malformed == 0
-    assert len(live.throws) == len(offline.throws) == 3
-    for (th, when), ref in zip(seen_at, offline.throws):
+    return seen
+
+
+def assert_same_throws(seen, offline, fs: float) -> None:
+    assert [th.index for th, _ in seen] == [ref.index for ref in offline.throws] == list(range(len(offline.throws)))
+    for (th, when), ref in zip(seen, offline.throws):
         # the still thresholds adapt to the data seen so far: window edges may move by a sample or two
-        assert abs(th.start_s - ref.start_s) <= 2 / 250 and abs(th.end_s - ref.end_s) <= 2 / 250
-        for key in ("elbow_varus_torque_nm", "upper_arm_internal_rotation_dps", "shoulder_force_n"):
+        assert abs(th.start_s - ref.start_s) <= 2.01 / fs and abs(th.end_s - ref.end_s) <= 2.01 / fs
+        for key in PEAK_KEYS:
             assert th.peaks[key].value == pytest.approx(ref.peaks[key].value, rel=0.01), key
+            assert abs(th.peaks[key].time_s - ref.peaks[key].time_s) <= 2.01 / fs, key
+        assert th.quality.verdict == ref.quality.verdict
+        assert th.quality.heading_source == ref.quality.heading_source
         # reported within about a second of data after the throw's window ends (the after-still must be seen)
         assert when - th.end_s < 1.0
+
+
+@pytest.mark.parametrize("fs,handedness,with_mag", [(250.0, "right", True), (250.0, "left", False),
+                                                     (1000.0, "right", False)])
+def test_streamed_session_gives_the_offline_throws(fs, handedness, with_mag):
+    sim = simulate_session(SimulationSettings(fs_hz=fs, n_throws=3, seed=95, handedness=handedness,
+                                              with_mag=with_mag))
+    offline = analyze_session(sim.recording, sim.athlete)
+    live = LiveAnalyzer(sim.athlete)
+    tails = []
+    seen = feed_all(live, stream_of(sim.recording), float(sim.recording.t_s[-1]),
+                    on_chunk=lambda a: a.status == READY and tails.append(a.n_samples - a._tail0))
+    assert len(offline.throws) == 3
+    assert_same_throws(seen, offline, fs)
+    assert live.status == READY and live.alignment is not None
+    assert set(live.alignment) == {"upper_arm", "forearm"}
+    # bounded work: the tail analysed never holds more than one throw cycle (the sim's cycles are < 15 s)
+    assert max(tails) < 15 * fs
+
+
+def test_live_pose_follows_the_true_arm():
+    sim = simulate_session(SimulationSettings(fs_hz=500.0, n_throws=2, seed=7))
+    live = LiveAnalyzer(sim.athlete)
+    errors, poses = [], []
+
+    def check(a: LiveAnalyzer) -> None:
+        p = a.pose()
+        if p is None:
+            assert a.status == WAITING
+            return
+        poses.append(p)
+        for tr in sim.truth["throws"]:
+            ts = np.asarray(tr["time_s"])
+            if ts[0] <= p.t_s <= ts[-1]:
+                k = int(np.argmin(np.abs(ts - p.t_s)))
+                traj = {j: np.asarray(tr["trajectory_m"][j])[k] for j in ("shoulder", "elbow", "wrist")}
+                for true, est in ((traj["elbow"] - traj["shoulder"], p.p_elbow_g),
+                                  (traj["wrist"] - traj["elbow"], p.p_wrist_g - p.p_elbow_g)):
+                    cos = true @ est / np.linalg.norm(true) / np.linalg.norm(est)
+                    errors.append(np.degrees(np.arccos(np.clip(cos, -1, 1))))
+
+    feed_all(live, stream_of(sim.recording), float(sim.recording.t_s[-1]), on_chunk=check)
+    assert len(errors) > 50 and any(p.moving for p in poses) and not poses[-1].moving
+    assert max(errors) < 2.0  # degrees, segment directions during the throws
+    p = poses[-1]
+    assert np.linalg.norm(p.p_elbow_g) == pytest.approx(sim.athlete.upper_arm.length_m)
+    assert np.allclose(p.R_g_um @ p.R_g_um.T, np.eye(3), atol=1e-9)
+
+
+def test_reused_alignment_without_a_trial():
+    """A later session of the day (same setup) starts with throws: the earlier alignment is taken once a fast
+    motion is seen, and the throws match the offline analysis with the same prior."""
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=3, seed=21))
+    first = analyze_session(sim.recording, sim.athlete)
+    prior = PriorAlignment.of(first)
+    rec = sim.recording
+    i0 = int(np.searchsorted(rec.t_s, first.throws[0].start_s - 1.5))   # in the still before the first throw
+    later = ArmRecording(rec.upper_arm.slice(i0, rec.upper_arm.n_samples), rec.forearm.slice(i0, rec.forearm.n_samples))
+    offline = analyze_session(later, sim.athlete, prior=prior)
+    live = LiveAnalyzer(sim.athlete, prior=prior)
+    seen = feed_all(live, stream_of(later), float(later.t_s[-1] - later.t_s[0]))
+    assert len(offline.throws) == 3 and live.alignment["upper_arm"]["source"] == "reused"
+    assert_same_throws(seen, offline, 250.0)
+
+
+def test_a_long_pause_moves_the_tail_and_later_throws_are_still_found():
+    """Past max_tail_s without a throw the tail is moved to its latest still; nothing is missed."""
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=3, seed=95))
+    offline = analyze_session(sim.recording, sim.athlete)
+    live = LiveAnalyzer(sim.athlete, LiveSettings(max_tail_s=3.0))
+    moved = []
+    seen = feed_all(live, stream_of(sim.recording), float(sim.recording.t_s[-1]),
+                    on_chunk=lambda a: moved.append(a._tail0))
+    assert len(set(moved)) > 1 + len(offline.throws)  # moved between throws too, not only after each
+    assert_same_throws(seen, offline, 250.0)
+
+
+def test_no_alignment_trial_and_no_prior_waits_and_says_why():
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=2, seed=3))
+    rec = sim.recording
+    first = analyze_session(rec, sim.athlete)
+    i0 = int(np.searchsorted(rec.t_s, first.throws[0].start_s - 1.5))
+    later = ArmRecording(rec.upper_arm.slice(i0, rec.upper_arm.n_samples), rec.forearm.slice(i0, rec.forearm.n_samples))
+    live = LiveAnalyzer(sim.athlete)
+    seen = feed_all(live, stream_of(later), float(later.t_s[-1] - later.t_s[0]))
+    assert seen == [] and live.status == WAITING and live.pose() is None
+    assert "alignment" in live.last_error

@@ -3,6 +3,9 @@
 A bundle is a folder or a ``.zip`` holding
 
 - ``upper_arm.csv`` and ``forearm.csv``: x-io sensor CSV (:mod:`throwlab.formats.xio_csv`), one clock;
+  or instead ``live_stream.txt``: a recorded live stream in the line protocol (``docs/live_protocol.md``),
+  both sensors in one file, as a live session stores it — read the way the live analysis read it
+  (:mod:`throwlab.live.assemble`); its malformed lines are skipped and reported as warnings;
 - ``session.json`` (optional): ``{"athlete": {...}}``, see :func:`athlete_from_json`;
 - anything else (``calibration.json``, ``truth.json``, …): kept verbatim in ``raw_files``, not interpreted.
 
@@ -41,6 +44,7 @@ from throwlab.motion.recording import ArmRecording, ImuRecording
 UPPER_ARM_FILE = "upper_arm.csv"
 FOREARM_FILE = "forearm.csv"
 SESSION_FILE = "session.json"
+LIVE_STREAM_FILE = "live_stream.txt"
 
 #: Plausible ranges (inclusive) checked in session.json.
 BODY_MASS_RANGE_KG = (20.0, 250.0)
@@ -100,18 +104,23 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
     bundle_name = os.path.basename(source.rstrip("/\\")) or source
 
     missing = [f for f in (UPPER_ARM_FILE, FOREARM_FILE) if f not in files]
-    if missing:
+    stream_warnings: list[str] = []
+    if missing and LIVE_STREAM_FILE in files:
+        upper, fore, stream_warnings = _read_live_stream(files[LIVE_STREAM_FILE])
+        missing = []
+    elif missing:
         have = ", ".join(sorted(files)) if files else "no files at all"
         nested = sorted(n for n in files if "/" in n and n.rsplit("/", 1)[1] in missing)
         wrong_case = sorted(n for n in files if n not in missing and n.lower() in missing)
         hint = (f" (found {', '.join(nested)}: the files must be at the top of the bundle)" if nested else
                 f" (names must match exactly, found {', '.join(wrong_case)})" if wrong_case else "")
         raise InputError(bundle_name, f"{' and '.join(missing)} missing from the bundle{hint}; it contains: "
-                                      f"{have}. A bundle needs {UPPER_ARM_FILE} and {FOREARM_FILE}")
-
-    upper = read_xio_csv(files[UPPER_ARM_FILE], name=UPPER_ARM_FILE)
-    fore = read_xio_csv(files[FOREARM_FILE], name=FOREARM_FILE)
-    _check_same_clock(upper, fore, bundle_name)
+                                      f"{have}. A bundle needs {UPPER_ARM_FILE} and {FOREARM_FILE} (or a "
+                                      f"recorded live stream, {LIVE_STREAM_FILE})")
+    else:
+        upper = read_xio_csv(files[UPPER_ARM_FILE], name=UPPER_ARM_FILE)
+        fore = read_xio_csv(files[FOREARM_FILE], name=FOREARM_FILE)
+        _check_same_clock(upper, fore, bundle_name)
     calibration = parse_bundle_calibration(files[CALIBRATION_FILE]) if CALIBRATION_FILE in files else {}
     if "upper_arm" in calibration:  # eq. 73, before anything else
         upper = apply_calibration(upper, calibration["upper_arm"])
@@ -128,7 +137,7 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
         athlete=athlete,
         source=source,
         raw_files=files,
-        warnings=tuple(warnings),
+        warnings=tuple(stream_warnings + warnings),
         ball_mass_kg=ball_mass_kg,
         calibrated=tuple(sorted(calibration)),
     )
@@ -189,6 +198,37 @@ def _common_top_folder(names: list[str]) -> str:
     if len(tops) == 1 and all("/" in n for n in names):
         return tops.pop() + "/"
     return ""
+
+
+def _read_live_stream(data: bytes) -> tuple[ImuRecording, ImuRecording, list[str]]:
+    """A stored live stream → the two IMUs on their shared times, and warnings for what was skipped."""
+    from throwlab.live.assemble import assemble
+    from throwlab.live.protocol import LineParser
+
+    parser = LineParser()
+    batches = [parser.feed(data), parser.flush()]
+    rec, asm = assemble(batches)
+    st = parser.stats
+    warnings = []
+    if st.n_malformed:
+        reasons = ", ".join(f"{n} {r.replace('_', ' ')}" for r, n in st.malformed.items() if n)
+        first = min((e for ex in st.examples.values() for e in ex), key=lambda e: e.line_no)
+        warnings.append(f"{LIVE_STREAM_FILE}: {st.n_malformed} malformed lines skipped ({reasons}); the first is "
+                        f"line {first.line_no}: {first.message}")
+    if sum(st.lost_samples.values()):
+        warnings.append(f"{LIVE_STREAM_FILE}: {sum(st.lost_samples.values())} samples lost in transmission "
+                        f"(sequence-number gaps: {dict(st.lost_samples)})")
+    if sum(asm.unpaired.values()):
+        warnings.append(f"{LIVE_STREAM_FILE}: {sum(asm.unpaired.values())} samples without the other sensor's "
+                        f"sample at the same time were skipped ({asm.unpaired})")
+    if asm.restarts:
+        warnings.append(f"{LIVE_STREAM_FILE}: the device clock restarted {asm.restarts} time(s); each restart "
+                        "is a gap in the session")
+    if rec.upper_arm.n_samples < 2:
+        have = f"{st.lines} lines, {st.lines_ok} samples" if st.lines else "no complete lines"
+        raise InputError(LIVE_STREAM_FILE, f"no usable samples of both sensors at the same times ({have}); "
+                                           f"see docs/live_protocol.md for the line format")
+    return rec.upper_arm, rec.forearm, warnings
 
 
 def _check_same_clock(upper: ImuRecording, fore: ImuRecording, bundle_name: str) -> None:

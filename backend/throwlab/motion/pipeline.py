@@ -329,29 +329,49 @@ def _context_from_trial(name: str, imu: ImuRecording, layout: SessionLayout, set
     return _ImuContext(imu, al, mag_ref, gyro_heading)
 
 
-def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", mirrored: bool) -> _ImuContext:
-    """An earlier session's alignment and magnetic reference (same sensors, same day): the heading must come
-    from the magnetometer, as there is no neutral posture in this recording to propagate from."""
+def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", mirrored: bool,
+                        layout: SessionLayout, trim: int) -> _ImuContext:
+    """An earlier alignment and magnetic reference (same sensors, same day). The heading comes from the
+    magnetometer, or — when the prior also knows the attitude in this recording's first still
+    (``R_g_imu_start``: a live session's later stretch) — from the gyroscope propagated from there."""
     R = np.asarray(prior.R_seg_imu[name], dtype=float)
     m = prior.magnetic_reference_g_ut.get(name)
-    if imu.mag_ut is None or m is None:
+    R_start = (prior.R_g_imu_start or {}).get(name)
+    if R_start is None and (imu.mag_ut is None or m is None):
         raise AnalysisError(
             "this session has no alignment trial of its own, and reusing an earlier one needs the "
             "magnetometer (to know where the sensors point): record the alignment trial at the start")
-    m = np.asarray(m, dtype=float)
+    m = None if m is None or imu.mag_ut is None else np.asarray(m, dtype=float)
+    if R_start is not None:
+        R_start = np.asarray(R_start, dtype=float)
     if mirrored:
-        R, m = mirror_rotation(R), mirror_points(m)
-    return _ImuContext(imu, Alignment(R, float("nan"), float("nan"), float("nan")), m, lambda: None)
+        R = mirror_rotation(R)
+        m = None if m is None else mirror_points(m)
+        R_start = None if R_start is None else mirror_rotation(R_start)
+    if R_start is None:
+        return _ImuContext(imu, Alignment(R, float("nan"), float("nan"), float("nan")), m, lambda: None)
+    stills = layout.stills
+
+    @functools.cache
+    def gyro_heading() -> dict[int, np.ndarray]:
+        return {w.i0: Rs for w, Rs in zip(stills, gyro_attitudes_at_stills(imu, stills, R_start, trim))}
+
+    return _ImuContext(imu, Alignment(R, float("nan"), float("nan"), float("nan")), m, gyro_heading)
 
 
 @dataclass(frozen=True)
 class PriorAlignment:
     """An earlier session's alignment, to reuse when a recording has no alignment trial of its own (the same
     sensors on the same athlete, straps untouched — a sensor setup of the day). As a SessionResult reports
-    them: ``R_seg_imu[imu]`` (3, 3) and ``magnetic_reference_g_ut[imu]`` (3,) µT, physical frames."""
+    them: ``R_seg_imu[imu]`` (3, 3) and ``magnetic_reference_g_ut[imu]`` (3,) µT, physical frames.
+
+    ``R_g_imu_start``: optionally, each IMU's attitude in the recording's first still window (a live session
+    analysing a later stretch of itself knows it): the heading can then be propagated by the gyroscope, as
+    in a session with its own trial, instead of needing the magnetometer."""
 
     R_seg_imu: dict[str, np.ndarray]
     magnetic_reference_g_ut: dict[str, np.ndarray | None]
+    R_g_imu_start: dict[str, np.ndarray] | None = None   # (3, 3) each, in the recording's first still window
 
     @classmethod
     def of(cls, result: "SessionResult") -> "PriorAlignment":
@@ -360,13 +380,15 @@ class PriorAlignment:
 
 def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
                     settings: AnalysisSettings = AnalysisSettings(), progress: Progress | None = None,
-                    prior: PriorAlignment | None = None) -> SessionResult:
+                    prior: PriorAlignment | None = None, layout: SessionLayout | None = None) -> SessionResult:
     """Analyse a protocol session: find the alignment trial and every throw, and reconstruct each throw.
 
     recording: both IMUs on one clock (SI units); athlete: segment parameters and handedness.
     progress: optional ``callback(stage, fraction 0–1)``. prior: an earlier session's alignment of the same
-    setup, used only when this recording has no alignment trial (its own trial always wins). Raises
-    AnalysisError (a readable message) when the recording cannot be analysed.
+    setup, used only when this recording has no alignment trial (its own trial always wins). layout: the
+    session layout of ``recording`` when the caller already has it (a live session: found with its
+    session-wide thresholds; see segmentation.session_layout). Raises AnalysisError (a readable message) when
+    the recording cannot be analysed.
     """
     report = progress or (lambda stage, fraction: None)
     fs = recording.upper_arm.fs_hz
@@ -377,7 +399,8 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     rec = mirror_arm(recording) if mirrored else recording
     body = mirror_athlete(athlete) if mirrored else athlete
     report("finding still periods and throws", 0.0)
-    layout = session_layout(rec, settings.segmentation, alignment_optional=prior is not None)
+    if layout is None:
+        layout = session_layout(rec, settings.segmentation, alignment_optional=prior is not None)
     trim = int(round(settings.still_trim_s * fs))
     report("aligning sensors to the arm", 0.1)
     warnings: list[str] = []
@@ -386,7 +409,9 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
                for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
         source = "alignment trial"
     else:
-        ctx = {name: _context_from_prior(name, imu, prior, mirrored)
+        if prior is None:
+            raise AnalysisError("the layout has no alignment trial and no earlier alignment was given")
+        ctx = {name: _context_from_prior(name, imu, prior, mirrored, layout, trim)
                for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
         source = "reused"
         warnings.append("no alignment trial in this session: the alignment of an earlier session with the same "

@@ -80,6 +80,7 @@ class SessionLayout:
     peaks_dps: tuple[float, ...]      # each throw's peak forearm angular speed
     gyro_threshold_dps: float
     acc_threshold_g: float
+    top_peak_dps: float = 0.0         # the largest segment peak after the alignment trial (sets the throw threshold)
 
 
 def _moving_dev(x: np.ndarray, w: int) -> np.ndarray:
@@ -94,17 +95,24 @@ def _runs(mask: np.ndarray) -> list[Window]:
     return [Window(int(a), int(b)) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
 
 
-def still_mask(rec: ArmRecording, s: StillSettings) -> tuple[np.ndarray, float, float]:
-    """(N,) bool still mask for both IMUs, and the gyro (°/s) and accelerometer (g) thresholds used."""
+def still_mask(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, float] | None = None
+               ) -> tuple[np.ndarray, float, float]:
+    """(N,) bool still mask for both IMUs, and the gyro (°/s) and accelerometer (g) thresholds used.
+
+    thresholds: (gyro °/s, accelerometer g) to use instead of adapting them to this recording (a live
+    session keeps the ones its first part gave, so later stretches are cut the same way)."""
     fs = rec.upper_arm.fs_hz
     w = max(5, int(round(s.window_s * fs)))
     imus: tuple[ImuRecording, ...] = (rec.upper_arm, rec.forearm)
     gdev = [_moving_dev(i.gyr_rps, w) / DEG for i in imus]
     adev = [_moving_dev(i.acc_mps2, w) / STANDARD_GRAVITY_MPS2 for i in imus]
-    g_noise = max(np.percentile(g, s.noise_percentile) for g in gdev)
-    a_noise = max(np.percentile(a, s.noise_percentile) for a in adev)
-    g_thr = min(s.gyro_ceiling_dps, max(s.gyro_floor_dps, s.noise_factor * g_noise))
-    a_thr = min(s.acc_ceiling_g, max(s.acc_floor_g, s.noise_factor * a_noise))
+    if thresholds is not None:
+        g_thr, a_thr = thresholds
+    else:
+        g_noise = max(np.percentile(g, s.noise_percentile) for g in gdev)
+        a_noise = max(np.percentile(a, s.noise_percentile) for a in adev)
+        g_thr = min(s.gyro_ceiling_dps, max(s.gyro_floor_dps, s.noise_factor * g_noise))
+        a_thr = min(s.acc_ceiling_g, max(s.acc_floor_g, s.noise_factor * a_noise))
     quiet = np.logical_and.reduce([g < g_thr for g in gdev] + [a < a_thr for a in adev])
     mask = quiet.copy()
     if quiet.any():  # a slow steady turn has little spread: also require the rate to be near the bias
@@ -115,9 +123,10 @@ def still_mask(rec: ArmRecording, s: StillSettings) -> tuple[np.ndarray, float, 
     return mask, float(g_thr), float(a_thr)
 
 
-def still_windows(rec: ArmRecording, s: StillSettings) -> tuple[tuple[Window, ...], float, float]:
-    """Still windows of at least ``min_still_s``, in order, and the thresholds used."""
-    mask, g_thr, a_thr = still_mask(rec, s)
+def still_windows(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, float] | None = None
+                  ) -> tuple[tuple[Window, ...], float, float]:
+    """Still windows of at least ``min_still_s``, in order, and the thresholds used (see still_mask)."""
+    mask, g_thr, a_thr = still_mask(rec, s, thresholds)
     n_min = int(round(s.min_still_s * rec.upper_arm.fs_hz))
     return tuple(w for w in _runs(mask) if w.n >= n_min), g_thr, a_thr
 
@@ -171,14 +180,22 @@ def _alignment_trial(rec: ArmRecording, stills: tuple[Window, ...], settings: Se
 
 
 def session_layout(rec: ArmRecording, settings: SegmentationSettings = SegmentationSettings(),
-                   alignment_optional: bool = False) -> SessionLayout:
+                   alignment_optional: bool = False, *, find_alignment: bool = True,
+                   thresholds: tuple[float, float] | None = None, top_peak_dps: float = 0.0) -> SessionLayout:
     """Find the neutral stand, the alignment repetitions and every throw. Raises AnalysisError when the
     recording does not follow the protocol, saying what is missing — unless ``alignment_optional`` (the
     alignment of an earlier session of the day is reused): then a recording without its own trial has
-    ``neutral = reps = neutral_after = None`` and its throws are looked for from the first still on."""
-    stills, g_thr, a_thr = still_windows(rec, settings.still)
-    trial = _alignment_trial(rec, stills, settings)
+    ``neutral = reps = neutral_after = None`` and its throws are looked for from the first still on.
+
+    For a stretch of a live session whose alignment is already known: ``find_alignment=False`` (no trial is
+    looked for: throws from the first still on), ``thresholds`` (the still thresholds of the session so far,
+    see still_mask) and ``top_peak_dps`` (the largest segment peak seen so far, for the relative throw
+    threshold)."""
+    stills, g_thr, a_thr = still_windows(rec, settings.still, thresholds)
+    trial = _alignment_trial(rec, stills, settings) if find_alignment else "not looked for"
     if isinstance(trial, str):
+        if not find_alignment:
+            alignment_optional = True
         if not alignment_optional:
             raise AnalysisError(trial)
         if not stills:
@@ -194,7 +211,7 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
         seg = slice(a.i1, b.i0)
         bias = w_fa[a.i0:a.i1].mean(axis=0)
         cands.append((a, b, float(np.linalg.norm(w_fa[seg] - bias, axis=1).max() / DEG)))
-    top = max((c[2] for c in cands), default=0.0)
+    top = max([c[2] for c in cands] + [top_peak_dps])
     thr = max(settings.throw_min_peak_dps, settings.throw_relative_peak * top)
     for a, b, peak in cands:
         if peak >= thr:
@@ -203,4 +220,4 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
             after.append(b)
             peaks.append(peak)
     return SessionLayout(stills, neutral, reps, stills[back] if neutral is not None else None, tuple(throws),
-                         tuple(before), tuple(after), tuple(peaks), g_thr, a_thr)
+                         tuple(before), tuple(after), tuple(peaks), g_thr, a_thr, top)
