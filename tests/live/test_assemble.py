@@ -73,3 +73,44 @@ def test_magnetometer_only_when_both_sensors_send_it(rec):
     no_mag_fa = [ln if ln.startswith(b"upper") else b",".join(ln.rstrip(b"\n").split(b",")[:9]) + b"\n" for ln in u]
     got, _ = assemble(batches(b"".join(no_mag_fa), 512))
     assert got.upper_arm.n_samples == 50 and got.upper_arm.mag_ut is None and got.forearm.mag_ut is None
+
+
+def test_sensors_on_separate_clocks_are_interpolated_onto_one_time_base():
+    """A gateway stamping each sensor on its own clock: the forearm's samples fall between the upper arm's.
+    The forearm is interpolated onto the upper arm's times and the throws come out as with one clock."""
+    from throwlab.motion.pipeline import analyze_session
+    from throwlab.motion.recording import ImuRecording
+
+    sim = simulate_session(SimulationSettings(fs_hz=2000.0, n_throws=1, seed=8))
+    r = sim.recording
+
+    def take(imu: ImuRecording, k: int) -> ImuRecording:
+        return ImuRecording(imu.t_s[k::2], imu.gyr_rps[k::2], imu.acc_mps2[k::2], imu.mag_ut[k::2])
+
+    one_clock = ArmRecording(take(r.upper_arm, 0), take(r.forearm, 0))           # 1 kHz, shared times
+    ua, fa = take(r.upper_arm, 0), take(r.forearm, 1)                             # forearm 0.5 ms later
+    data = b"".join(recording_to_lines(ua, fa))
+    asm = StreamAssembler()
+    p = LineParser()
+    for i in range(0, len(data), 5000):
+        asm.add(p.feed(data[i:i + 5000]))
+    assert asm.mode == "interpolated"
+    got = asm.recording()
+    # the upper arm's first sample is before the forearm's first: nothing to interpolate from, dropped
+    assert np.array_equal(got.t_s, ua.t_s[1:1 + got.t_s.size]) and got.t_s.size >= ua.t_s.size - 2
+    ref, res = analyze_session(one_clock, sim.athlete), analyze_session(got, sim.athlete)
+    assert len(ref.throws) == len(res.throws) == 1
+    for key, peak in ref.throws[0].peaks.items():
+        assert res.throws[0].peaks[key].value == pytest.approx(peak.value, rel=0.02), key
+
+
+def test_a_forearm_gap_is_not_bridged_by_interpolation(rec):
+    t_fa = rec.forearm.t_s + 0.4 / 250
+    keep = np.ones(t_fa.size, bool)
+    keep[300:310] = False                                  # 10 forearm samples lost
+    from throwlab.motion.recording import ImuRecording
+
+    fa = ImuRecording(t_fa[keep], rec.forearm.gyr_rps[keep], rec.forearm.acc_mps2[keep], rec.forearm.mag_ut[keep])
+    got, stats = assemble(batches(b"".join(recording_to_lines(rec.upper_arm, fa)), 4096))
+    dt = np.diff(got.t_s)
+    assert dt.max() > 9 / 250 and stats.unpaired["upper_arm"] >= 10

@@ -4,8 +4,12 @@ Used by the online analysis (:class:`throwlab.live.session.LiveAnalyzer`) and by
 stored stream (``live_stream.txt``), so a live session and its re-analysis see exactly the same samples.
 
 - **Pairing**: the analysis needs both IMUs at the same instants. Samples of the two sensors are paired on
-  equal times (to the microsecond). A sample is held back until the other sensor has reached its time; one
-  whose partner never came (a line lost or rejected) is dropped and counted in ``unpaired``.
+  equal times (to the microsecond) — the protocol asks for one clock. A sample is held back until the other
+  sensor has reached its time; one whose partner never came (a line lost or rejected) is dropped and counted
+  in ``unpaired``. Sensors on separate clocks (a gateway stamping each on arrival): when fewer than half of
+  the first ``decide_samples`` samples pair up, the forearm is instead interpolated linearly onto the upper
+  arm's times (``mode == "interpolated"``); an upper-arm sample inside a forearm gap (an interval over 1.5×
+  the forearm's usual one) is dropped rather than bridged, so the gap stays visible to the quality checks.
 - **Clock restarts**: a device that restarts (unplugged and plugged back) starts its clock again. The
   parser then lets a sensor's time go back (``ParseStats.clock_restarts``); here the new epoch is shifted to
   start at the first whole second at least ``restart_gap_s`` after the latest time seen, the same shift for
@@ -69,8 +73,11 @@ class AssemblyStats:
 class StreamAssembler:
     """Feed :class:`~throwlab.live.protocol.ParsedBatch` objects; read the paired recording so far."""
 
-    def __init__(self, restart_gap_s: float = 1.0) -> None:
+    def __init__(self, restart_gap_s: float = 1.0, decide_samples: int = 200) -> None:
         self.restart_gap_s = restart_gap_s
+        self.decide_samples = decide_samples
+        self.mode: str | None = None                               # "exact" | "interpolated", once decided
+        self._fa_dt: float | None = None
         self._store = _Rows(19)
         self._pending = [np.empty((0, 10)), np.empty((0, 10))]   # per sensor: rows not yet paired
         self._last_t = [-np.inf, -np.inf]                          # per sensor, device clock, current epoch
@@ -87,8 +94,40 @@ class StreamAssembler:
         for k, s in enumerate((batch.upper_arm, batch.forearm)):
             if s.n_samples:
                 self._pending[k] = np.concatenate([self._pending[k], self._session_time(k, _rows(s))])
+        return self._pair()
+
+    def finish(self) -> int:
+        """The stream is over: pair what is held back for the clock decision (a stream shorter than
+        ``decide_samples``). Returns how many paired samples that added."""
+        return self._pair(final=True)
+
+    def _pair(self, final: bool = False) -> int:
         if not (self._pending[0].shape[0] and self._pending[1].shape[0]):
             return 0
+        if self.mode is None and not self._decide(final):
+            return 0
+        rows = self._pair_exact() if self.mode == "exact" else self._pair_interpolated()
+        if rows is None or not rows.shape[0]:
+            return 0
+        if self._store.n and rows[0, 0] <= self._store.view[-1, 0]:  # cannot happen with a well-formed epoch
+            rows = rows[rows[:, 0] > self._store.view[-1, 0]]
+        self._store.extend(rows)
+        if self._has_mag is None:
+            self._has_mag = bool(np.isfinite(rows[0, 7:10]).all() and np.isfinite(rows[0, 16:19]).all())
+        return int(rows.shape[0])
+
+    def _decide(self, final: bool = False) -> bool:
+        """Exact pairing or interpolation, from the first ``decide_samples`` of each sensor (the same
+        decision however the stream is chunked; at the end of a shorter stream, from what there is)."""
+        n = min(p.shape[0] for p in self._pending) if final else self.decide_samples
+        if min(p.shape[0] for p in self._pending) < n or n < 2:
+            return False
+        keys = [np.round(p[:n, 0] * 1e6).astype(np.int64) for p in self._pending]
+        self.mode = "exact" if np.intersect1d(keys[0], keys[1]).size >= n // 2 else "interpolated"
+        self._fa_dt = float(np.median(np.diff(self._pending[1][:n, 0])))
+        return True
+
+    def _pair_exact(self) -> np.ndarray | None:
         cutoff = min(self._pending[0][-1, 0], self._pending[1][-1, 0])
         ready = [p[p[:, 0] <= cutoff] for p in self._pending]
         self._pending = [p[p[:, 0] > cutoff] for p in self._pending]
@@ -97,14 +136,31 @@ class StreamAssembler:
         for k, (r, idx) in enumerate(zip(ready, (iu, jf))):
             self._unpaired[k] += r.shape[0] - idx.size
         if not iu.size:
-            return 0
-        rows = np.column_stack([ready[0][iu, 0], ready[0][iu, 1:], ready[1][jf, 1:]])
-        if self._store.n and rows[0, 0] <= self._store.view[-1, 0]:  # cannot happen with a well-formed epoch
-            rows = rows[rows[:, 0] > self._store.view[-1, 0]]
-        self._store.extend(rows)
-        if self._has_mag is None:
-            self._has_mag = bool(np.isfinite(rows[0, 7:10]).all() and np.isfinite(rows[0, 16:19]).all())
-        return int(rows.shape[0])
+            return None
+        return np.column_stack([ready[0][iu, 0], ready[0][iu, 1:], ready[1][jf, 1:]])
+
+    def _pair_interpolated(self) -> np.ndarray | None:
+        ua, fa = self._pending
+        ready = ua[ua[:, 0] <= fa[-1, 0]]
+        self._pending[0] = ua[ready.shape[0]:]
+        t = ready[:, 0]
+        j = np.searchsorted(fa[:, 0], t, side="right") - 1     # fa[j] ≤ t < fa[j + 1] (or t == fa[-1])
+        ok = j >= 0
+        j = np.clip(j, 0, fa.shape[0] - 2) if fa.shape[0] > 1 else np.zeros_like(j)
+        if fa.shape[0] > 1:
+            t0, t1 = fa[j, 0], fa[j + 1, 0]
+            ok &= (t1 - t0) <= 1.5 * self._fa_dt
+            w = ((t - t0) / np.where(t1 > t0, t1 - t0, 1.0))[:, None]
+            vals = fa[j, 1:] * (1 - w) + fa[j + 1, 1:] * w
+        else:
+            ok &= t == fa[0, 0]
+            vals = np.repeat(fa[:1, 1:], t.size, axis=0)
+        self._unpaired[0] += int((~ok).sum())
+        if ready.shape[0]:  # keep the forearm rows still needed to interpolate later samples
+            self._pending[1] = fa[max(0, int(np.searchsorted(fa[:, 0], t[-1], side="right")) - 1):]
+        if not ok.any():
+            return None
+        return np.column_stack([t[ok], ready[ok, 1:], vals[ok]])
 
     def _session_time(self, k: int, rows: np.ndarray) -> np.ndarray:
         """Rows of sensor k with device time turned into session time (a clock restart starts an epoch)."""
@@ -158,6 +214,7 @@ def assemble(batches: list[ParsedBatch] | tuple[ParsedBatch, ...], restart_gap_s
     a = StreamAssembler(restart_gap_s)
     for b in batches:
         a.add(b)
+    a.finish()
     rec = a.recording()
     copy = lambda i: ImuRecording(i.t_s.copy(), i.gyr_rps.copy(), i.acc_mps2.copy(),  # noqa: E731
                                   None if i.mag_ut is None else i.mag_ut.copy())
