@@ -160,36 +160,51 @@ def _segments(points: np.ndarray) -> np.ndarray:
     return np.stack([points[:-1], points[1:]], axis=1)
 
 
-def draw_static(scene, plan: ScenePlan) -> None:
-    """Ground, target, paths, chain markers and peak poses (everything that does not move)."""
+def draw_ground(scene) -> None:
+    """The ground grid (``GROUND_BELOW_SHOULDER_M`` below the shoulder's start) and the target direction (+Y)."""
     scene.add_grid("/world/grid", width=3.0, height=3.0, cell_size=0.25, section_size=1.0,
                    position=(0.0, 0.0, -GROUND_BELOW_SHOULDER_M))
     scene.add_arrows("/world/target", np.array([[[0.0, 0.0, 0.0], [0.0, 1.0, 0.0]]]), (40, 40, 40),
                      shaft_radius=0.008, head_radius=0.03, head_length=0.08)
     scene.add_label("/world/target/label", "to the target", position=(0.0, 1.05, 0.0))
+
+
+def draw_path(scene, name: str, path: np.ndarray, phase: np.ndarray, thickness: float):
+    """A path as line segments coloured by phase (``PHASE_COLORS``): path (N, 3) m, phase (N,) 0/1/2 (the
+    segment from sample k to k+1 takes sample k's phase). Returns the handle."""
     colors = np.array([PHASE_COLORS["cocking"], PHASE_COLORS["acceleration"], PHASE_COLORS["follow_through"]],
                       dtype=np.uint8)
+    seg_colors = np.repeat(colors[np.asarray(phase)[:-1]][:, None, :], 2, axis=1)
+    return scene.add_line_segments(name, _segments(np.asarray(path)), seg_colors, thickness=thickness)
+
+
+def draw_throw_marks(scene, plan: ScenePlan, root: str = "/world") -> None:
+    """One throw's paths, chain markers and peak poses, under ``root`` (``{root}/paths/…``, ``{root}/chain/…``,
+    ``{root}/peaks/…``): everything of the throw that does not move."""
     for name, path in plan.paths.items():
-        seg_colors = np.repeat(colors[plan.phase[:-1]][:, None, :], 2, axis=1)
-        thin = name.endswith("imu")
-        scene.add_line_segments(f"/world/paths/{name}", _segments(path), seg_colors,
-                                thickness=0.004 if thin else 0.01)
+        draw_path(scene, f"{root}/paths/{name}", path, plan.phase, 0.004 if name.endswith("imu") else 0.01)
     for text, pos, color in plan.markers:
         slug = text.lower().replace(" ", "_")
         start = text.endswith("start")
-        scene.add_icosphere(f"/world/chain/{slug}", radius=0.018 if start else 0.012, color=color, position=pos)
+        scene.add_icosphere(f"{root}/chain/{slug}", radius=0.018 if start else 0.012, color=color, position=pos)
         if start:  # peaks are the smaller spheres of the same colour; one label per rotation keeps it legible
-            scene.add_label(f"/world/chain/{slug}/label", text.split()[0], position=(0.0, 0.0, 0.035))
+            scene.add_label(f"{root}/chain/{slug}/label", text.split()[0], position=(0.0, 0.0, 0.035))
     for j, pose in enumerate(plan.peak_poses):
         slug = pose.label.replace(" ", "_")
         pts = np.stack([[pose.shoulder, pose.elbow], [pose.elbow, pose.wrist]])
-        scene.add_line_segments(f"/world/peaks/{slug}/arm", pts, (90, 90, 90), thickness=0.02)
+        scene.add_line_segments(f"{root}/peaks/{slug}/arm", pts, (90, 90, 90), thickness=0.02)
         if pose.arrows:
-            scene.add_arrows(f"/world/peaks/{slug}/arrows", np.array([[a, b] for a, b, _ in pose.arrows]),
+            scene.add_arrows(f"{root}/peaks/{slug}/arrows", np.array([[a, b] for a, b, _ in pose.arrows]),
                              np.array([c for _, _, c in pose.arrows], dtype=np.uint8),
                              shaft_radius=0.006, head_radius=0.02, head_length=0.05)
-        scene.add_label(f"/world/peaks/{slug}/label", pose.text,
+        scene.add_label(f"{root}/peaks/{slug}/label", pose.text,
                         position=pose.elbow + np.array([0, 0, 0.15 + 0.1 * j]))
+
+
+def draw_static(scene, plan: ScenePlan) -> None:
+    """Ground, target, paths, chain markers and peak poses (everything that does not move)."""
+    draw_ground(scene)
+    draw_throw_marks(scene, plan)
 
 
 def draw_arm(scene, plan: ScenePlan) -> tuple:
