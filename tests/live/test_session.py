@@ -134,3 +134,25 @@ def test_no_alignment_trial_and_no_prior_waits_and_says_why():
     seen = feed_all(live, stream_of(later), float(later.t_s[-1] - later.t_s[0]))
     assert seen == [] and live.status == WAITING and live.pose() is None
     assert "alignment" in live.last_error
+
+
+def test_a_calibration_is_applied_to_the_stream_as_to_the_stored_bundle(tmp_path):
+    """Uncalibrated sensors with their calibration: the live throws equal the calibrated bundle's."""
+    from throwlab.cli import uncalibrated
+    from throwlab.formats.bundle import LIVE_STREAM_FILE, load_bundle
+    from throwlab.formats.calibration_json import parse_bundle_calibration
+
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=2, seed=17))
+    raw, cal_text = uncalibrated(sim.recording, 3)
+    (tmp_path / LIVE_STREAM_FILE).write_bytes(stream_of(raw))
+    (tmp_path / "calibration.json").write_text(cal_text)
+    bundle = load_bundle(tmp_path)
+    assert bundle.calibrated == ("forearm", "upper_arm")
+    offline = analyze_session(bundle.recording, sim.athlete)
+    live = LiveAnalyzer(sim.athlete, calibration=parse_bundle_calibration(cal_text.encode()))
+    seen = feed_all(live, stream_of(raw), float(raw.t_s[-1]))
+    assert len(offline.throws) == 2
+    assert_same_throws(seen, offline, 250.0)
+    uncal = feed_all(LiveAnalyzer(sim.athlete), stream_of(raw), float(raw.t_s[-1]))
+    assert any(abs(a.peaks["elbow_extension_dps"].value / b.peaks["elbow_extension_dps"].value - 1) > 0.01
+               for (a, _), b in zip(uncal, offline.throws))  # without it the numbers differ

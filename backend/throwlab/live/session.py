@@ -30,12 +30,14 @@ from the tail's anchor attitude: cheap, and drift-free enough for display over a
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from throwlab.motion.anthropometry import Athlete
 from throwlab.motion.attitude import strapdown, triad
+from throwlab.motion.calibration import ImuCalibration, apply_calibration
 from throwlab.motion.errors import AnalysisError
 from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment, analyze_session, gyro_attitudes_at_stills
 from throwlab.motion.recording import ArmRecording, ImuRecording
@@ -43,7 +45,7 @@ from throwlab.motion.results import ThrowResult
 from throwlab.motion.segmentation import SessionLayout, Window, session_layout
 
 from .assemble import StreamAssembler
-from .protocol import ParsedBatch
+from .protocol import ParsedBatch, SensorSamples
 
 DEG = np.pi / 180.0
 UP = np.array([0.0, 0.0, 1.0])
@@ -94,6 +96,13 @@ class _Context:
     alignment_doc: dict | None
 
 
+def _calibrated(s: SensorSamples, cal: ImuCalibration) -> SensorSamples:
+    if not s.n_samples:
+        return s
+    r = apply_calibration(s.to_recording(), cal)
+    return replace(s, gyr_rps=r.gyr_rps, acc_mps2=r.acc_mps2, mag_ut=r.mag_ut)
+
+
 def _still_mean(x: np.ndarray, w: Window, trim: int) -> np.ndarray:
     t = min(trim, w.n // 4)
     return x[w.i0 + t:w.i1 - t].mean(axis=0)
@@ -103,8 +112,12 @@ class LiveAnalyzer:
     """Feed batches; get each throw once, when it is complete. Not thread-safe (one per live session)."""
 
     def __init__(self, athlete: Athlete, settings: LiveSettings = LiveSettings(),
-                 prior: PriorAlignment | None = None) -> None:
+                 prior: PriorAlignment | None = None,
+                 calibration: Mapping[str, ImuCalibration] | None = None) -> None:
+        """calibration: per IMU name its calibration (a bundle's ``calibration.json``: applied to every
+        sample first, eq. 73, as the bundle reader does for the stored stream)."""
         self.athlete, self.settings, self.prior = athlete, settings, prior
+        self.calibration = dict(calibration or {})
         self._asm = StreamAssembler()
         self._ctx: _Context | None = None
         self._tail0 = 0                                  # store index where the tail starts (a still window)
@@ -146,6 +159,9 @@ class LiveAnalyzer:
 
     def feed(self, batch: ParsedBatch) -> list[ThrowResult]:
         """Add a batch; returns the throws completed by it (usually none)."""
+        if self.calibration:
+            batch = replace(batch, **{name: _calibrated(batch.sensor(name), self.calibration[name])
+                                      for name in IMUS if name in self.calibration})
         added = self._asm.add(batch)
         if not added:
             return []
