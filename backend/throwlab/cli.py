@@ -1,4 +1,4 @@
-"""The ``throwlab`` command: analyse a session bundle, simulate one.
+"""The ``throwlab`` command: analyse a session bundle, simulate one; calibrate, serve, stream live.
 
 Heavy modules (numpy, scipy) are imported inside the commands, so ``throwlab --help`` answers at once.
 Exit codes: 0 success, 2 bad input or a recording that cannot be analysed (the message says which file,
@@ -199,9 +199,11 @@ def build_parser() -> argparse.ArgumentParser:
     s.set_defaults(func=cmd_simulate)
     from .cli_calibrate import add_calibrate_parser
     from .cli_server import add_server_parsers
+    from .cli_stream import add_stream_parser
 
     add_calibrate_parser(sub)
     add_server_parsers(sub)
+    add_stream_parser(sub)
     return p
 
 
