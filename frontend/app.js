@@ -9,6 +9,7 @@ const routes = [
   [/^#\/athletes\/(\d+)$/, () => import("./pages/athlete.js")],
   [/^#\/sessions\/(\d+)$/, () => import("./pages/session.js")],
   [/^#\/throws\/(\d+)$/, () => import("./pages/throw.js")],
+  [/^#\/live\/(\d+)$/, () => import("./pages/live.js")],
   [/^#\/upload$/, () => import("./pages/upload.js")],
   [/^#\/flags$/, () => import("./pages/flags.js")],
 ];

@@ -31,6 +31,23 @@ export const ENDPOINTS = {
   flags: (api) => api.get(`${V1}/dashboard/flags`),
   teams: (api) => all(api, "/teams"),
   saveRule: (api, teamId, limitNm, pct) => api.patch(`${V1}/teams/${teamId}`, { varus_limit_nm: limitNm, varus_baseline_pct: pct }),
+  // live sessions (docs/live_api.md)
+  liveCreate: (api, athleteId) => api.post(`${V1}/live`, athleteId ? { athlete_id: Number(athleteId) } : {}),
+  liveList: async (api) => (await api.get(`${V1}/live`)).items,
+  live: (api, id) => api.get(`${V1}/live/${id}`),
+  liveEnd: (api, id) => api.post(`${V1}/live/${id}/end`, {}),
+  liveEventsUrl: (id) => `${V1}/live/${id}/events`,
+  livePorts: (api) => api.get(`${V1}/live/ports`),
+  liveSerialStart: (api, id, port, baudrate) => api.post(`${V1}/live/${id}/serial`, { port, baudrate: Number(baudrate) }),
+  liveSerialStop: (api, id) => api.del(`${V1}/live/${id}/serial`),
+  // the live 3-D view: viser's client, its websocket on this page's own origin (the API proxies it)
+  liveViewUrl: async (api, id) => {
+    const link = await api.get(`${V1}/live/${id}/view`);
+    const url = new URL(link.viewer_url, window.location.origin);
+    const ws = `${window.location.protocol === "https:" ? "wss" : "ws"}://${window.location.host}${link.websocket_path}`;
+    url.searchParams.set("websocket", ws);
+    return url.pathname + url.search;
+  },
   upload: async (api, athleteId, files) => {
     const form = new FormData();
     if (athleteId) form.append("athlete_id", athleteId);

@@ -24,6 +24,21 @@ export function timingStrip(timing, width = 180, height = 30) {
 }
 
 export const statusPill = (s) => {
+  if (s === "live") return liveBadge();
   const cls = { analysed: "ok", failed: "bad", queued: "warn", analysing: "warn" }[s] || "warn";
   return `<span class="pill ${cls}">${esc(s)}</span>`;
 };
+
+// The badge of a session that is being recorded right now.
+export const liveBadge = (text = "live") => `<span class="pill live" title="recording now"><i></i>${esc(text)}</span>`;
+
+// A session's throw table (the session page and the live page show the same columns).
+export const THROW_HEAD = `<tr><th>#</th><th>Time s</th><th class="num">Varus N·m</th><th class="num">Shoulder IR N·m</th>
+  <th class="num">IR °/s</th><th class="num">Ext °/s</th><th class="num">Pron °/s</th><th>Chain</th><th>Quality</th><th></th></tr>`;
+export const THROW_COLUMNS = 10;
+export const throwRow = (t) => `<tr class="link" data-id="${t.id}">
+  <td><a href="#/throws/${t.id}">${t.index + 1}</a></td><td>${num(t.start_s, 1)}</td>
+  <td class="num">${num(t.peak_elbow_varus_torque_nm, 1)}</td><td class="num">${num(t.peak_shoulder_ir_torque_nm, 1)}</td>
+  <td class="num">${num(t.peak_ir_velocity_dps)}</td><td class="num">${num(t.peak_elbow_extension_dps)}</td><td class="num">${num(t.peak_pronation_dps)}</td>
+  <td>${timingStrip(t.timing)}</td><td>${verdictPill(t.quality)}</td><td>${t.flagged ? '<span class="pill flag">flagged</span>' : ""}</td></tr>`;
+export const CHAIN_LEGEND = `<p class="legend small muted"><span><i style="background:var(--ext)"></i>elbow extension</span><span><i style="background:var(--ir)"></i>internal rotation</span><span><i style="background:var(--pro)"></i>pronation</span></p>`;

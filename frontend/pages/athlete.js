@@ -6,6 +6,9 @@ import { COLORS, plot, rollingBaseline } from "../charts.js";
 import { ENDPOINTS } from "../endpoints.js";
 import { date, esc, num, statusPill } from "../format.js";
 
+// Who may start a live session for an athlete: the same people who may upload for them (staff only watch).
+const canGoLive = (user) => user.role !== "staff";
+
 // A throw's time: its session's recording time plus the throw's own time in the session.
 const when = (t) => new Date(new Date(t.recorded_at).getTime() + 1000 * (t.start_s || 0)).toISOString();
 
@@ -34,7 +37,9 @@ export async function render(main, [id], ctx) {
   for (const t of throws) maxVarus[t.session_id] = Math.max(maxVarus[t.session_id] || 0, t.peak_elbow_varus_torque_nm || 0);
   const last = throws[throws.length - 1];
   main.innerHTML = `
-    <h1>${esc(athlete.name)} <span class="muted small">${esc(athlete.handedness)}-handed · ${num(athlete.body_mass_kg, 0)} kg</span></h1>
+    <h1>${esc(athlete.name)} <span class="muted small">${esc(athlete.handedness)}-handed · ${num(athlete.body_mass_kg, 0)} kg</span>
+      ${canGoLive(ctx.state.user) ? `<button id="golive" type="button" title="Record a session now and watch the throws arrive">Go live</button>` : ""}</h1>
+    <div id="golive-err"></div>
     <div class="kpis">
       <div class="kpi"><div class="v">${throws.length}</div><div class="l">throws analysed</div></div>
       <div class="kpi"><div class="v">${num(last && last.peak_elbow_varus_torque_nm, 1)}</div><div class="l">latest peak varus N·m</div></div>
@@ -49,11 +54,22 @@ export async function render(main, [id], ctx) {
     <h2>Sessions</h2>
     <div class="card"><table>
       <thead><tr><th>Date</th><th>Source</th><th class="num">Throws</th><th>Status</th><th class="num">Peak varus N·m</th></tr></thead>
-      <tbody>${sessions.map((s) => `<tr class="link" data-id="${s.id}"><td><a href="#/sessions/${s.id}">${date(s.recorded_at)}</a></td>
+      <tbody>${sessions.map((s) => `<tr class="link" data-href="${s.status === "live" ? `#/live/${s.id}` : `#/sessions/${s.id}`}"><td><a href="${s.status === "live" ? `#/live/${s.id}` : `#/sessions/${s.id}`}">${date(s.recorded_at)}</a></td>
         <td>${esc(s.source || "upload")}</td><td class="num">${num(s.n_throws)}</td><td>${statusPill(s.status)}</td>
         <td class="num">${num(maxVarus[s.id], 1)}</td></tr>`).join("") || `<tr><td colspan="5" class="muted">No sessions yet.</td></tr>`}
       </tbody></table></div>`;
-  main.querySelectorAll("tr.link").forEach((tr) => tr.addEventListener("click", () => ctx.go(`#/sessions/${tr.dataset.id}`)));
+  main.querySelectorAll("tr.link").forEach((tr) => tr.addEventListener("click", () => ctx.go(tr.dataset.href)));
+  const go = main.querySelector("#golive");
+  if (go) go.addEventListener("click", async () => {
+    go.disabled = true;
+    try {
+      const live = await ENDPOINTS.liveCreate(api, id);
+      ctx.go(`#/live/${live.session.id}`);
+    } catch (e) {
+      main.querySelector("#golive-err").innerHTML = `<div class="error">Could not start a live session: ${esc(e.message)}</div>`;
+      go.disabled = false;
+    }
+  });
   if (throws.length) {
     trend(main.querySelector("#c-varus"), throws, "peak_elbow_varus_torque_nm", "Peak elbow varus torque per throw", "N·m", COLORS.elbow, ctx);
     trend(main.querySelector("#c-ir"), throws, "peak_ir_velocity_dps", "Peak internal-rotation velocity", "°/s", COLORS.ir, ctx);

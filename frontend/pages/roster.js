@@ -1,13 +1,16 @@
 // Roster (coach, staff): each athlete with last session, throws in the last 7 days, latest and highest peak
 // elbow varus torque, open flags.
 import { api } from "../api.js";
-import { date, esc, num } from "../format.js";
+import { date, esc, liveBadge, num } from "../format.js";
 import { ENDPOINTS } from "../endpoints.js";
 
 export async function render(main, _params, ctx) {
-  const rows = await ENDPOINTS.roster(api);
+  const [rows, live] = await Promise.all([ENDPOINTS.roster(api), ENDPOINTS.liveList(api).catch(() => [])]);
   main.innerHTML = `
     <h1>Roster</h1>
+    ${live.length ? `<div class="card" id="live-now"><h2 style="margin-top:0">Recording now</h2>
+      ${live.map((l) => `<p>${liveBadge()} <a href="#/live/${l.session.id}">${esc(l.session.athlete_name)}</a>
+        <span class="muted small">${esc(l.state)} · ${num(l.throws)} throw${l.throws === 1 ? "" : "s"}</span></p>`).join("")}</div>` : ""}
     <div class="card">
       <table id="t">
         <thead><tr><th>Athlete</th><th>Team</th><th>Last session</th><th class="num">Throws (7 days)</th>

@@ -2,7 +2,7 @@
 // job's progress while it is still running.
 import { api } from "../api.js";
 import { ENDPOINTS } from "../endpoints.js";
-import { date, esc, num, statusPill, timingStrip, verdictPill } from "../format.js";
+import { CHAIN_LEGEND, THROW_COLUMNS, THROW_HEAD, date, esc, statusPill, throwRow } from "../format.js";
 
 async function waitForJob(main, session, ctx) {
   const box = main.querySelector("#job");
@@ -25,17 +25,13 @@ export async function render(main, [id], ctx) {
     <h1>Session ${date(session.recorded_at)} ${statusPill(session.status)} <span class="muted small"><a href="#/athletes/${session.athlete_id}">${esc(session.athlete_name || "athlete")}</a></span></h1>
     <div id="job"></div>
     ${[...(session.upload_warnings || []), ...((session.analysis && session.analysis.warnings) || [])].map((w) => `<div class="notice">${esc(w)}</div>`).join("")}
+    ${session.status === "live" ? `<div class="notice">This session is being recorded now. <a href="#/live/${session.id}">Watch it live</a>.</div>` : ""}
     <div class="card"><table>
-      <thead><tr><th>#</th><th>Time s</th><th class="num">Varus N·m</th><th class="num">Shoulder IR N·m</th>
-        <th class="num">IR °/s</th><th class="num">Ext °/s</th><th class="num">Pron °/s</th><th>Chain</th><th>Quality</th><th></th></tr></thead>
-      <tbody>${throws.map((t) => `<tr class="link" data-id="${t.id}">
-        <td><a href="#/throws/${t.id}">${t.index + 1}</a></td><td>${num(t.start_s, 1)}</td>
-        <td class="num">${num(t.peak_elbow_varus_torque_nm, 1)}</td><td class="num">${num(t.peak_shoulder_ir_torque_nm, 1)}</td>
-        <td class="num">${num(t.peak_ir_velocity_dps)}</td><td class="num">${num(t.peak_elbow_extension_dps)}</td><td class="num">${num(t.peak_pronation_dps)}</td>
-        <td>${timingStrip(t.timing)}</td><td>${verdictPill(t.quality)}</td><td>${t.flagged ? '<span class="pill flag">flagged</span>' : ""}</td></tr>`).join("")
-        || `<tr><td colspan="10" class="muted">${running(session) ? "Analysing…" : "No throws were found in this session."}</td></tr>`}
+      <thead>${THROW_HEAD}</thead>
+      <tbody>${throws.map(throwRow).join("")
+        || `<tr><td colspan="${THROW_COLUMNS}" class="muted">${running(session) ? "Analysing…" : session.status === "live" ? "No throws yet." : "No throws were found in this session."}</td></tr>`}
       </tbody></table>
-      <p class="legend small muted"><span><i style="background:var(--ext)"></i>elbow extension</span><span><i style="background:var(--ir)"></i>internal rotation</span><span><i style="background:var(--pro)"></i>pronation</span></p>
+      ${CHAIN_LEGEND}
     </div>`;
   main.querySelectorAll("tr.link").forEach((tr) => tr.addEventListener("click", () => ctx.go(`#/throws/${tr.dataset.id}`)));
   if (running(session)) waitForJob(main, session, ctx);

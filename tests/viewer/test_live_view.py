@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import asyncio
 import copy
+import socket
+import threading
+import time
 
 import numpy as np
 import pytest
@@ -27,7 +30,7 @@ from throwlab.viewer.live_view import (
     timing_bars,
 )
 
-from .viser_wire import ViserWatcher
+from .viser_wire import SUBPROTOCOL, ViserWatcher
 
 
 def _rot(wxyz) -> Rotation:
@@ -266,8 +269,8 @@ def test_a_sessions_events_drive_the_view_and_a_late_viewer_gets_the_current_sce
             assert any("streaming" in m for m in early.markdown.values())
             late = await _watch(view)      # connects after everything happened: the server replays the scene
             try:
-                await _until(late, lambda w: "/world/throw/timing/ext" in w.nodes, "the replayed throw")
-                np.testing.assert_allclose(late.nodes["/world/live/forearm"]["position"], [0, 0.3, 0], atol=1e-9)
+                await _until(late, lambda w: "/world/throw/timing/ext" in w.nodes and np.allclose(
+                    w.nodes["/world/live/forearm"]["position"], [0, 0.3, 0], atol=1e-9), "the replayed scene")
                 assert len(late.history["/world/live/forearm"]) <= 2     # the current pose, not the whole history
             finally:
                 late.close()
@@ -294,3 +297,220 @@ def test_stopping_the_view_closes_its_viewers():
         view.stop()   # idempotent
 
     asyncio.run(main())
+
+
+# ============================================================================================= the proxy
+
+
+def _send_camera(watcher: ViserWatcher, position) -> None:
+    """What viser's web client sends as soon as it has a camera (msgpack, as its worker encodes it)."""
+    import msgspec
+
+    watcher.ws.send(msgspec.msgpack.encode({
+        "type": "ViewerCameraMessage", "wxyz": [1.0, 0.0, 0.0, 0.0], "position": list(position), "fov": 1.0,
+        "near": 0.01, "far": 100.0, "image_height": 480, "image_width": 640, "look_at": [0.0, 0.0, 0.0],
+        "up_direction": [0.0, 0.0, 1.0]}))
+
+
+@pytest.fixture()
+def proxied_view():
+    """A started LiveView behind ``proxy_viser`` on a real uvicorn server (in this process, loopback)."""
+    import uvicorn
+    from starlette.applications import Starlette
+    from starlette.routing import WebSocketRoute
+
+    from throwlab.viewer.live_view import proxy_viser
+
+    view = LiveView(5)
+    view.start()
+
+    async def endpoint(websocket):
+        await proxy_viser(websocket, view)
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    server = uvicorn.Server(uvicorn.Config(Starlette(routes=[WebSocketRoute("/viser", endpoint)]), host="127.0.0.1",
+                                           port=port, log_level="warning", lifespan="off"))
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 30
+    while not server.started:
+        assert thread.is_alive() and time.monotonic() < deadline, "uvicorn did not start"
+        time.sleep(0.02)
+    yield view, f"ws://127.0.0.1:{port}/viser"
+    view.stop()
+    server.should_exit = True
+    thread.join(timeout=10)
+
+
+def test_the_proxy_relays_both_ways_and_closes_with_the_view(proxied_view):
+    view, url = proxied_view
+    watcher = ViserWatcher(url)
+    try:
+        # viser → browser: the scene arrives through the proxy, with viser's subprotocol
+        watcher.wait_for(lambda w: "/world/live/forearm/wrist" in w.nodes and "/world/grid" in w.nodes, 20,
+                         "the scene through the proxy")
+        assert watcher.ws.subprotocol == SUBPROTOCOL
+        # browser → viser: the viewer's camera reaches the viser server's client handle
+        _send_camera(watcher, [1.5, -2.0, 0.75])
+        deadline = time.monotonic() + 20
+        while True:
+            clients = list(view.server.get_clients().values())
+            try:
+                if clients and np.allclose(clients[0].camera.position, [1.5, -2.0, 0.75]):
+                    break
+            except Exception:   # no camera message handled yet
+                pass
+            assert time.monotonic() < deadline, "the camera message did not reach the viser server"
+            time.sleep(0.05)
+        # a pose drawn now still reaches the proxied viewer
+        view._apply_pose(arm_pose({"t_s": 1.0, "shoulder": [0, 0, 0], "elbow": [0, 0.3, 0], "wrist": [0, 0.3, 0.25]}))
+        watcher.wait_for(lambda w: np.allclose(w.nodes["/world/live/forearm"]["position"], [0, 0.3, 0]), 20,
+                         "the pose through the proxy")
+        # the view stops (the session ended): the browser's socket closes with 4410
+        view.end()
+        view.stop()
+        watcher.wait_for(lambda w: w.close_code is not None, 20, "the proxied socket to close")
+        assert watcher.close_code == 4410
+    finally:
+        watcher.close()
+
+
+def test_a_viewer_leaving_closes_its_upstream_connection(proxied_view):
+    view, url = proxied_view
+    first, second = ViserWatcher(url), ViserWatcher(url)
+    for k, w in enumerate((first, second)):
+        w.wait_for(lambda w: "/world/grid" in w.nodes, 20, "the scene")
+        _send_camera(w, [1.0 + k, -2.0, 0.5])     # viser counts a client once its camera is known
+    deadline = time.monotonic() + 20
+    while len(view.server.get_clients()) != 2:
+        assert time.monotonic() < deadline, "two viewers were not both connected upstream"
+        time.sleep(0.05)
+    first.close()
+    while len(view.server.get_clients()) != 1:
+        assert time.monotonic() < deadline, "the upstream connection of the viewer who left stayed open"
+        time.sleep(0.05)
+    assert second.close_code is None
+    second.close()
+
+
+# ============================================================================================= the manager
+
+
+@pytest.fixture()
+def live_store(tmp_path):
+    """A real SQLite store (migrated) with a left-handed athlete, a live session and its coach's scope."""
+    from throwlab.services import athletes as athletes_svc
+    from throwlab.services import live as live_svc
+    from throwlab.services import teams as teams_svc
+    from throwlab.services import users as users_svc
+    from throwlab.services.scope import Scope
+    from throwlab.store.db import Database, connect
+    from throwlab.store.migrate import migrate
+
+    conn = connect(tmp_path / "t.db")
+    migrate(conn)
+    conn.close()
+    db = Database(tmp_path / "t.db")
+    with db.write() as w:
+        admin = users_svc.create_user_unchecked(w, "admin@test", "Admin", "admin", "admin-password-1")
+        team = teams_svc.create_team_unchecked(w, "A", {})
+        athlete = athletes_svc.create_athlete_unchecked(w, team["id"], "Lefty", {"handedness": "left"})
+        row = live_svc.create_live(w, Scope(admin), tmp_path / "data", tmp_path / "data" / "live",
+                                   athlete_id=athlete["id"], setup_id=None,
+                                   recorded_at=None, notes="", ball_mass_kg=0.0)
+    yield db, Scope(admin), int(row["id"]), tmp_path
+    db.close()
+
+
+def _store_throw(db, sid: int, throw: dict) -> int:
+    """Store ``throw`` as a live throw of session ``sid``, as the hub does; returns its id."""
+    import json
+    import zlib
+
+    from throwlab.jobs.metrics import throw_metrics
+    from throwlab.jobs.worker import ThrowRow
+    from throwlab.services import live as live_svc
+
+    with db.write() as w:
+        rows = live_svc.store_live_throws(w, sid, [ThrowRow(throw_metrics(throw), zlib.compress(
+            json.dumps(throw).encode()))], "test (live)")
+    return int(rows[0]["id"])
+
+
+def test_views_start_for_the_first_viewer_and_stop_when_idle_or_ended(live_store, throws):
+    from throwlab.live.hub import LiveHub
+    from throwlab.viewer.live_view import DbThrows, LiveViewManager, check_viewable
+
+    db, scope, sid, root = live_store
+    stored = _store_throw(db, sid, throws[0])       # a throw recorded before anyone opened the view
+
+    async def main():
+        hub = LiveHub(db, raw=None, runner=None, data_dir=root / "data", live_dir=root / "data" / "live")
+        await hub.start()
+        manager = LiveViewManager(hub, DbThrows(db), LiveViewSettings(idle_stop_s=1.0, ended_linger_s=0.5,
+                                                                      check_every_s=0.1))
+        try:
+            row = check_viewable(db, scope, sid)
+            first = await manager.acquire(sid, hub.describe(row))
+            second = await manager.acquire(sid)
+            assert first is second and first.viewers == 2 and first.handedness == "left"
+            watcher = await _watch(first)
+            await _until(watcher, lambda w: any("waiting for the sensors" in m for m in w.markdown.values()),
+                         "the session's state")
+            await _until(watcher, lambda w: "/world/throw/timing/ext" in w.nodes, "the stored throw")
+            assert first.throw_id == stored
+            # the hub's events reach the view (a throw with its result, a pose)
+            hub.publish(sid, {"type": "throw", "id": stored + 1, "index": 1, "result": throws[1]})
+            hub.publish(sid, {"type": "pose", "t_s": 1.0, "shoulder": [0, 0, 0], "elbow": [0, 0.3, 0],
+                              "wrist": [0, 0.3, 0.26], "moving": True})
+            await _until(watcher, lambda w: "/world/throw/paths/wrist" in w.nodes and np.allclose(
+                w.nodes["/world/live/forearm"]["position"], [0, 0.3, 0]) and any(
+                "Throw 2" in m for m in w.markdown.values()), "the hub's throw and pose")
+            assert first.throw_id == stored + 1
+            # viewers leave: the view stays while one is connected, stops idle_stop_s after the last one left
+            manager.release(first)
+            await asyncio.sleep(1.5)
+            assert manager.view(sid) is first
+            manager.release(second)
+            await _until(watcher, lambda w: w.close_code is not None, "the idle view to stop", timeout=15)
+            assert manager.view(sid) is None and first.stopped
+            watcher.close()
+            # the next viewer gets a fresh view; the ended event stops it (after ended_linger_s)
+            third = await manager.acquire(sid)
+            assert third is not first and not third.stopped
+            watcher = await _watch(third)
+            hub.publish(sid, {"type": "ended", "job_id": 1})
+            await _until(watcher, lambda w: w.close_code is not None, "the ended view to stop", timeout=15)
+            assert third.ended and manager.view(sid) is None
+            watcher.close()
+        finally:
+            await manager.close()
+            await hub.stop()
+
+    asyncio.run(main())
+
+
+def test_only_viewers_of_the_session_may_watch_it(live_store, tmp_path):
+    from throwlab.services import athletes as athletes_svc
+    from throwlab.services import teams as teams_svc
+    from throwlab.services import users as users_svc
+    from throwlab.services.errors import NotFound
+    from throwlab.services.scope import Scope
+    from throwlab.viewer.live_view import check_viewable
+
+    db, admin, sid, _ = live_store
+    with db.write() as w:
+        other_team = teams_svc.create_team_unchecked(w, "B", {})
+        player = users_svc.create_user_unchecked(w, "p@test", "P", "player", "player-password-1")
+        athletes_svc.create_athlete_unchecked(w, other_team["id"], "Other", {}, user_id=player.id)
+        staff = users_svc.create_user_unchecked(w, "s@test", "S", "staff", "staff-password-1")
+        team_a = w.execute("SELECT team_id FROM athletes a JOIN sessions s ON s.athlete_id = a.id WHERE s.id = ?",
+                           (sid,)).fetchone()["team_id"]
+        w.execute("INSERT INTO team_members (team_id, user_id) VALUES (?, ?)", (team_a, staff.id))
+    assert check_viewable(db, Scope(staff), sid)["id"] == sid         # staff watch (they may not stream)
+    with pytest.raises(NotFound):
+        check_viewable(db, Scope(player), sid)                        # another team's player: as if absent
+    with pytest.raises(NotFound):
+        check_viewable(db, admin, sid + 1000)

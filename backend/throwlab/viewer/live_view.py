@@ -58,16 +58,20 @@ class LiveViewSettings:
     ``ended`` event (so viewers read "ended") before it stops; check_every_s: how often the manager looks;
     relength_m: a segment's drawn length follows the pose when it differs by more than this;
     timing_origin_m: where (global frame, m) the timing bars' time axis starts; they run along +Y (toward the
-    target) for timing_width_m over the chain's span, one row of timing_bar_m per rotation, downwards."""
+    target) for timing_width_m over the chain's span, one row per rotation (timing_bar_m high, twice that
+    apart), downwards; camera_m / look_at_m: the initial camera (right-handed thrower; mirrored in X for a
+    left-hander), from the throwing arm's side and a little behind, Z up."""
 
     fps: float = 30.0
     idle_stop_s: float = 60.0
     ended_linger_s: float = 3.0
     check_every_s: float = 0.5
     relength_m: float = 0.005
-    timing_origin_m: tuple[float, float, float] = (0.0, -0.45, 0.95)
-    timing_width_m: float = 0.9
-    timing_bar_m: float = 0.04
+    timing_origin_m: tuple[float, float, float] = (0.0, -0.5, 0.85)
+    timing_width_m: float = 1.0
+    timing_bar_m: float = 0.05
+    camera_m: tuple[float, float, float] = (1.35, -0.6, 0.5)
+    look_at_m: tuple[float, float, float] = (0.0, 0.25, 0.15)
     scene: SceneSettings = field(default_factory=SceneSettings)
 
 
@@ -180,7 +184,7 @@ def timing_bars(timing: dict, settings: LiveViewSettings = LiveViewSettings()) -
         if not lobe:
             continue
         y_a, y_b = y0 + (lobe["start_s"] - t0) * per_s, y0 + (lobe["end_s"] - t0) * per_s
-        z = z0 - row * 1.5 * settings.timing_bar_m
+        z = z0 - row * 2.0 * settings.timing_bar_m
         length = max(y_b - y_a, 0.005)
         bars.append(TimingBar(key, short, color, float(lobe["start_s"]), float(lobe["end_s"]),
                               float(lobe["peak_s"]), np.array([x0, y_a + length / 2, z]),
@@ -273,6 +277,7 @@ class LiveView:
         self.throw_id: int | None = None
         self._slot = LatestPose()
         self._pose_ready: asyncio.Event | None = None
+        self._drawing = asyncio.Lock()
         self._handles: dict[str, Any] = {}
         self._lengths = (0.0, 0.0)
         self._snapshot: dict | None = None
@@ -290,9 +295,9 @@ class LiveView:
         server.gui.configure_theme(control_width="medium", show_logo=False,
                                    show_share_button=False)
         server.scene.set_up_direction("+z")
-        side = -1.0 if self.handedness == "left" else 1.0
-        server.initial_camera.position = (side * 2.1, -1.2, 0.55)
-        server.initial_camera.look_at = (0.0, 0.25, -0.1)
+        side = np.array([-1.0 if self.handedness == "left" else 1.0, 1.0, 1.0])
+        server.initial_camera.position = tuple(side * self.settings.camera_m)
+        server.initial_camera.look_at = tuple(side * self.settings.look_at_m)
         server.initial_camera.up = (0.0, 0.0, 1.0)
         self._handles["gui_status"] = server.gui.add_markdown(status_text(None, None, False))
         draw_ground(server.scene)
@@ -383,14 +388,13 @@ class LiveView:
             self._handles["throw"] = scene.add_frame("/world/throw", show_axes=False)
             draw_throw_marks(scene, plan.scene, root="/world/throw")
             draw_path(scene, "/world/throw/paths/shoulder", plan.shoulder_path, plan.scene.phase, 0.008)
-            for bar in plan.timing:
+            x0, y0, z0 = self.settings.timing_origin_m
+            for bar in plan.timing:   # the labels in a column left of the time axis, one per row
                 slug = f"/world/throw/timing/{bar.short.lower()}"
                 scene.add_box(slug, color=bar.color, dimensions=tuple(bar.size), position=bar.center)
-                scene.add_label(f"{slug}/label", bar.label,
-                                position=(0.0, -bar.size[1] / 2 - 0.02, 0.0))
+                scene.add_label(f"{slug}_label", bar.label, position=(x0, y0 - 0.06, bar.center[2]))
             if plan.timing:
-                top = max(b.center[2] for b in plan.timing) + self.settings.timing_bar_m
-                x0, y0, _ = self.settings.timing_origin_m
+                top = z0 + 2 * self.settings.timing_bar_m
                 scene.add_label("/world/throw/timing/title", plan.timing_title,
                                 position=(x0, y0 + self.settings.timing_width_m / 2, top))
         self.throw_id = throw_id
@@ -433,7 +437,10 @@ class LiveView:
                     except ValueError as e:
                         log.debug("live view %s: skipped a pose: %s", self.session_id, e)
                 elif kind == "throw":
-                    await self.show_stored_throw(int(event["id"]), load_throw, event.get("result"))
+                    try:
+                        await self.show_stored_throw(int(event["id"]), load_throw, event.get("result"))
+                    except Exception:  # a throw that cannot be drawn must not stop the live view
+                        log.exception("live view %s: could not draw throw %s", self.session_id, event.get("id"))
                 elif kind == "status":
                     self.set_status(event)
                 elif kind == "ended":
@@ -450,13 +457,14 @@ class LiveView:
                                 result: dict | None = None) -> bool:
         """Draw throw ``throw_id`` (its contract dict ``result``, else ``load_throw(throw_id)``) unless it or a
         later one (higher id) is drawn already. True if drawn."""
-        if self.throw_id is not None and throw_id <= self.throw_id:
-            return False
-        throw = result if isinstance(result, dict) else await asyncio.to_thread(load_throw, throw_id)
-        if throw is None or self.server is None or (self.throw_id is not None and throw_id <= self.throw_id):
-            return False
-        await asyncio.to_thread(self.show_throw, throw, throw_id)
-        return True
+        async with self._drawing:  # one drawing at a time, in id order
+            if self.throw_id is not None and throw_id <= self.throw_id:
+                return False
+            throw = result if isinstance(result, dict) else await asyncio.to_thread(load_throw, throw_id)
+            if throw is None or self.server is None:
+                return False
+            await asyncio.to_thread(self.show_throw, throw, throw_id)
+            return True
 
 
 # ============================================================================================= the manager
@@ -557,14 +565,17 @@ class LiveViewManager:
         if status is not None:
             view.set_status(status)
         load = lambda throw_id: self.throws.result(session_id, throw_id)  # noqa: E731
-        tasks = [asyncio.create_task(view.run_display(), name=f"live-view-{session_id}-display"),
-                 asyncio.create_task(view.follow(self.hub.subscribe(session_id), load),
-                                     name=f"live-view-{session_id}-events")]
-        latest = await asyncio.to_thread(self.throws.latest, session_id)
-        if latest is not None:
-            await view.show_stored_throw(latest, load)
-        tasks.append(asyncio.create_task(self._supervise(view), name=f"live-view-{session_id}-supervisor"))
-        self._running[session_id] = _Running(view, tasks)
+        run = _Running(view, [asyncio.create_task(view.run_display(), name=f"live-view-{session_id}-display"),
+                              asyncio.create_task(view.follow(self.hub.subscribe(session_id), load),
+                                                  name=f"live-view-{session_id}-events")])
+        self._running[session_id] = run
+        try:  # a viewer opening mid-session sees the last throw so far
+            latest = await asyncio.to_thread(self.throws.latest, session_id)
+            if latest is not None:
+                await view.show_stored_throw(latest, load)
+        except Exception:
+            log.exception("live view %s: could not draw the session's last throw", session_id)
+        run.tasks.append(asyncio.create_task(self._supervise(view), name=f"live-view-{session_id}-supervisor"))
         log.info("live view of session %s started on 127.0.0.1:%s", session_id, view.port)
         return view
 
