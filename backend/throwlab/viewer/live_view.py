@@ -635,6 +635,7 @@ async def proxy_viser(websocket: Any, view: LiveView, open_timeout_s: float = 10
     127.0.0.1 and back, both directions concurrently, frames unchanged (binary or text), until either side
     closes; then close the other. The browser's subprotocol (``viser-v<version>``) is passed on and the one
     viser picks is accepted. When the session ended, the browser's socket is closed with 4410."""
+    from starlette.websockets import WebSocketDisconnect
     from websockets.asyncio.client import connect
     from websockets.exceptions import ConnectionClosed, InvalidHandshake
 
@@ -674,7 +675,7 @@ async def proxy_viser(websocket: Any, view: LiveView, open_timeout_s: float = 10
             task.cancel()
         results = await asyncio.gather(*tasks, return_exceptions=True)
         for r in results:
-            if isinstance(r, Exception) and not isinstance(r, (ConnectionClosed, asyncio.CancelledError, OSError,
+            if isinstance(r, Exception) and not isinstance(r, (ConnectionClosed, WebSocketDisconnect, OSError,
                                                                 RuntimeError)):
                 log.warning("live view %s proxy: %r", view.session_id, r)
         await upstream.close()
