@@ -20,6 +20,10 @@ variable                        meaning (default)
 ``THROWLAB_ADMIN_PASSWORD``     their password; when unset, one is generated and printed once at that start
 ``THROWLAB_FRONTEND_DIR``       static dashboard served at ``/`` (the repository's ``frontend/`` if it has an
                                 ``index.html``; otherwise ``/`` redirects to ``/docs``)
+``THROWLAB_LIVE_DIR``           raw stream files of live sessions while they record (``<data dir>/live``); each
+                                goes into the raw store when its session ends
+``THROWLAB_LIVE_BUFFER_MB``     received live bytes a session holds before they are on disk (8); a source
+                                sending faster waits (back-pressure on its websocket or serial port)
 ``THROWLAB_TEST_WORKER_STAGE_DELAY_S``  **tests only**: the worker sleeps this long at every progress stage of an
                                 analysis (0 = off), so a test can kill the server while a job is running
 ==============================  ===============================================================================
@@ -58,6 +62,8 @@ class ServerSettings(BaseSettings):
     admin_email: str = "admin@localhost"
     admin_password: SecretStr | None = None
     frontend_dir: Path | None = None
+    live_dir: Path | None = None
+    live_buffer_mb: float = Field(8.0, gt=0, le=1024)
     test_worker_stage_delay_s: float = Field(0.0, ge=0)
 
     @property
@@ -66,6 +72,11 @@ class ServerSettings(BaseSettings):
         if self.data_dir is not None:
             return self.data_dir
         return self.db.parent / f"{self.db.stem}-data"
+
+    @property
+    def live_path(self) -> Path:
+        """The folder of live sessions' raw stream files (explicit, or ``<data dir>/live``)."""
+        return self.live_dir if self.live_dir is not None else self.data_path / "live"
 
     @property
     def max_upload_bytes(self) -> int:

@@ -2,7 +2,9 @@
 
 Start-up (the lifespan): create the data folder, take its server lock, apply the migrations, create the first
 admin if there are no users, open the store, start the job runner (worker processes, dispatcher) — which
-first requeues jobs a dead server left running. Shut-down reverses it; running jobs go back to the queue.
+first requeues jobs a dead server left running — and the live hub (``app.state.live``: live sessions'
+streams, :mod:`throwlab.live.hub`). Shut-down reverses it: live streams are written and closed (the sessions
+stay live and resume later), running jobs go back to the queue.
 
 Run it with one uvicorn process (the default): the server process is the database's single writer, and a
 second one on the same data folder refuses to start.
@@ -10,6 +12,8 @@ second one on the same data folder refuses to start.
 
 from __future__ import annotations
 
+import importlib
+import importlib.util
 import logging
 import secrets
 import sys
@@ -22,6 +26,7 @@ from fastapi.responses import JSONResponse, RedirectResponse
 import throwlab
 from throwlab.jobs.queue import SQLiteJobQueue
 from throwlab.jobs.runner import JobRunner
+from throwlab.live.hub import HubSettings, LiveHub
 from throwlab.services import users as users_svc
 from throwlab.services.errors import ServiceError
 from throwlab.services.results import store_job_results
@@ -33,7 +38,7 @@ from throwlab.store.migrate import migrate
 from throwlab.store.raw import LocalRawStore
 
 from .limits import BodySizeLimit
-from .routes import athletes, auth, dashboard, flags, jobs, sensors, sessions, teams, throws, users
+from .routes import athletes, auth, dashboard, flags, jobs, live, sensors, sessions, teams, throws, users
 
 API_PREFIX = "/api/v1"
 log = logging.getLogger("throwlab.server")
@@ -87,9 +92,16 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                                stage_delay_s=s.test_worker_stage_delay_s)
             app.state.settings, app.state.db, app.state.raw = s, db, raw
             app.state.queue, app.state.runner = queue, runner
+            hub = LiveHub(db, raw, runner, s.data_path, s.live_path,
+                          HubSettings(max_pending_bytes=int(s.live_buffer_mb * 1024 * 1024)))
+            app.state.live = hub
             await runner.start()
             try:
-                yield
+                await hub.start()
+                try:
+                    yield
+                finally:
+                    await hub.stop()
             finally:
                 await runner.stop()
                 db.close()
@@ -100,7 +112,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                   description="Self-hosted analysis of overhead throws from two IMUs: upload sessions, follow "
                               "their analysis jobs, list and filter throws, flag them. Log in with "
                               "`POST /api/v1/auth/login` (cookie + CSRF token) or use a bearer token "
-                              "(`POST /api/v1/auth/tokens`).")
+                              "(`POST /api/v1/auth/tokens`).",
+                  openapi_tags=[{"name": "live", "description": live.WEBSOCKET_DOC}])
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
 
     @app.exception_handler(ServiceError)
@@ -110,6 +123,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     for module in (auth, users, teams, athletes, sensors, sessions, jobs, throws, flags, dashboard):
         app.include_router(module.router, prefix=API_PREFIX)
+    if importlib.util.find_spec("throwlab.api.routes.live_view") is not None:  # the live 3-D view, when present
+        app.include_router(importlib.import_module("throwlab.api.routes.live_view").router, prefix=API_PREFIX)
+    app.include_router(live.router, prefix=API_PREFIX)
     app.include_router(dashboard.assets)  # /viewer/ (viser's client) and /vendor/plotly.min.js
 
     @app.get(f"{API_PREFIX}/health", tags=["meta"])

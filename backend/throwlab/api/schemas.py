@@ -4,7 +4,7 @@ POST body), ``<Thing>Update`` (a PATCH body: every field optional), and ``Page[<
 from __future__ import annotations
 
 import json
-from datetime import date
+from datetime import date, datetime
 from typing import Any, Generic, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field
@@ -272,7 +272,7 @@ class SetupPublic(BaseModel):
 # --------------------------------------------------------------------------------------- sessions, jobs
 
 JobStatus = Literal["queued", "running", "done", "failed"]
-SessionStatus = Literal["queued", "analysing", "analysed", "failed"]
+SessionStatus = Literal["live", "queued", "analysing", "analysed", "failed"]
 
 
 class JobPublic(BaseModel):
@@ -453,3 +453,86 @@ class FlagUpdate(BaseModel):
 
 class Message(BaseModel):
     detail: str
+
+
+# ------------------------------------------------------------------------------------------------- live
+
+
+class LiveCreate(BaseModel):
+    """A new live session (docs/live_api.md)."""
+
+    model_config = ConfigDict(extra="forbid")
+    athlete_id: int | None = Field(None, description="whose session (a player: defaults to themselves)")
+    setup_id: int | None = Field(None, description="a sensor setup of the same day (its alignment is reused "
+                                                   "when the stream has no alignment trial)")
+    recorded_at: datetime | None = Field(None, description="when the recording starts (default: now)")
+    notes: str = Field("", max_length=10_000)
+    ball_mass_kg: float = Field(0.0, ge=0.0, le=1.0, description="a ball at the hand until release (a baseball: "
+                                                                 "0.145); 0 = no ball")
+
+
+class MalformedExample(BaseModel):
+    line_no: int = Field(description="line number in the stream (every line counts)")
+    reason: str
+    message: str
+    excerpt: str = Field(description="the line's first 48 bytes")
+
+
+class LiveStats(BaseModel):
+    """What arrived (docs/live_protocol.md: lines = lines_ok + comments + blank + malformed)."""
+
+    received_bytes: int = Field(description="bytes of the raw stream file stored durably (fsynced), the "
+                                            "server's device-disconnected marker lines included")
+    lines: int
+    lines_ok: int
+    comments: int
+    blank: int
+    malformed: dict[str, int] = Field(description="rejected lines by reason (only reasons that occurred)")
+    examples: list[MalformedExample] = Field(description="the first 5 rejected lines of each reason, in order")
+    lost_samples: int = Field(description="samples missing by sequence-number gaps, both sensors")
+    seq_resets: int = 0
+    clock_restarts: int
+    samples: dict[str, int] = Field(description="accepted samples per sensor")
+    t_last_s: float | None = Field(description="the newest sample's time on the device clock, s")
+
+
+LiveState = Literal["waiting", "streaming", "idle", "ended"]
+
+
+class LiveSession(BaseModel):
+    """A live session as it records (docs/live_api.md)."""
+
+    session: SessionPublic
+    state: LiveState = Field(description="waiting: no byte yet; streaming: a source is attached; idle: the "
+                                         "source went away (resume or end it); ended")
+    source: str | None = Field(description="null, \"websocket\" or \"serial:<port>\"")
+    device: Literal["connected", "disconnected", "reconnecting"] | None
+    device_detail: str | None = Field(None, description="why the device disconnected")
+    analysis: str = Field(description="the online analysis' state, for people")
+    throws: int = Field(description="throws stored so far")
+    last_error: str | None
+    alignment: dict | None = Field(None, description="the output contract's alignment object once the alignment "
+                                                     "trial (or the setup's) is known")
+    stats: LiveStats
+
+
+class LiveList(BaseModel):
+    items: list[LiveSession]
+
+
+class LiveEnded(BaseModel):
+    session: SessionPublic
+    job: JobPublic
+
+
+class SerialPort(BaseModel):
+    device: str
+    description: str
+    hwid: str
+
+
+class SerialStart(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+    port: str = Field(min_length=1, max_length=4096, description="a serial device of the server's machine, e.g. "
+                                                                 "/dev/ttyUSB0 or /dev/serial/by-id/…")
+    baudrate: int = Field(921600, ge=50, le=20_000_000, description="for UARTs; USB CDC devices ignore it")

@@ -2,6 +2,14 @@
 
 ``schema_migrations(version, name, applied_at)`` records what was applied. Numbers start at 1 and have no
 gaps; a database newer than the code (a version this code does not know) is refused rather than guessed at.
+
+Rebuilding a table (SQLite cannot alter a CHECK constraint) follows SQLite's documented twelve steps
+(https://www.sqlite.org/lang_altertable.html#otheralter): foreign keys off *outside* the transaction (the
+pragma is a no-op inside one, and ``DROP TABLE`` of a parent with foreign keys on would cascade-delete every
+child row), create ``new_X``, copy, drop ``X``, rename ``new_X`` to ``X``, recreate its indexes and the triggers
+that mention it, ``PRAGMA foreign_key_check``, commit, foreign keys back on. A migration asks for this with the
+line ``-- migrate: foreign_keys=off`` among its first lines; :func:`migrate` then does the pragma steps around
+it and refuses to commit when ``foreign_key_check`` finds a dangling reference.
 """
 
 from __future__ import annotations
@@ -14,6 +22,9 @@ from pathlib import Path
 
 MIGRATIONS_DIR = Path(__file__).with_name("migrations")
 _NAME = re.compile(r"^(\d{4})_([a-z0-9_]+)\.sql$")
+#: The directive (in a migration's first lines) to run it with foreign key enforcement off (a table rebuild).
+FOREIGN_KEYS_OFF = "-- migrate: foreign_keys=off"
+_DIRECTIVE_LINES = 10
 
 
 @dataclass(frozen=True)
@@ -21,6 +32,11 @@ class Migration:
     version: int
     name: str
     sql: str
+
+    @property
+    def foreign_keys_off(self) -> bool:
+        """Whether the migration asks to run with foreign keys off (:data:`FOREIGN_KEYS_OFF`)."""
+        return any(line.strip() == FOREIGN_KEYS_OFF for line in self.sql.splitlines()[:_DIRECTIVE_LINES])
 
 
 def available(directory: Path = MIGRATIONS_DIR) -> list[Migration]:
@@ -66,13 +82,32 @@ def migrate(conn: sqlite3.Connection, directory: Path = MIGRATIONS_DIR) -> list[
     for m in migrations:
         if m.version in done:
             continue
-        script = (f"BEGIN IMMEDIATE;\n{m.sql}\n;\nINSERT INTO schema_migrations (version, name, applied_at) "
-                  f"VALUES ({m.version}, '{m.name}', '{now}');\nCOMMIT;")
-        try:
-            conn.executescript(script)
-        except BaseException:
-            if conn.in_transaction:
-                conn.execute("ROLLBACK")
-            raise
+        _apply(conn, m, now)
         new.append(m.version)
     return new
+
+
+def _apply(conn: sqlite3.Connection, m: Migration, now: str) -> None:
+    """One migration and its ``schema_migrations`` row in one transaction (foreign keys off around it if the
+    migration asks; then no dangling reference may remain)."""
+    script = (f"BEGIN IMMEDIATE;\n{m.sql}\n;\nINSERT INTO schema_migrations (version, name, applied_at) "
+              f"VALUES ({m.version}, '{m.name}', '{now}');\n")
+    fk_before = conn.execute("PRAGMA foreign_keys").fetchone()[0]
+    if m.foreign_keys_off:
+        conn.execute("PRAGMA foreign_keys = OFF")
+    try:
+        conn.executescript(script)  # leaves the transaction open: checked below, then committed
+        if m.foreign_keys_off:
+            dangling = conn.execute("PRAGMA foreign_key_check").fetchall()
+            if dangling:
+                raise RuntimeError(f"migration {m.version:04d}_{m.name}: {len(dangling)} row(s) would break a "
+                                   f"foreign key (first: table {dangling[0][0]}, rowid {dangling[0][1]}, refers "
+                                   f"to {dangling[0][2]}); nothing was changed")
+        conn.execute("COMMIT")
+    except BaseException:
+        if conn.in_transaction:
+            conn.execute("ROLLBACK")
+        raise
+    finally:
+        if m.foreign_keys_off:
+            conn.execute(f"PRAGMA foreign_keys = {'ON' if fk_before else 'OFF'}")

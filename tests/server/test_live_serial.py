@@ -1,0 +1,150 @@
+"""A server-side serial source on a real pseudo-terminal: a simulated device writes a whole session at its
+real rate (250 Hz, ~27 s) to a live session that the server reads from "its" serial port; mid-session the
+device is unplugged (a line half sent, the path gone) and plugged back in.
+
+The device is the master side of ``pty.openpty()`` (the Pty pattern of tests/live/test_serial.py); the server
+opens the slave through a symlink, as it opens any serial device.
+"""
+
+from __future__ import annotations
+
+import os
+import pty
+import time
+import tty
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from throwlab.live.hub import DEVICE_MARKER
+from throwlab.live.protocol import recording_to_lines
+
+from .conftest import ADMIN_EMAIL, ADMIN_PASSWORD, Api, ServerProcess, wait_for, zip_bytes
+from .live_support import assert_same_throws, live_throws, make_athlete, sim_session, wait_job_done
+
+FS_HZ = 250.0
+UNPLUG_AT_S = 15.0  # in the still between the alignment trial and the throw (device time)
+
+
+class Pty:
+    """A pseudo-terminal whose slave is reachable at ``link`` (a symlink, replaced atomically)."""
+
+    def __init__(self, link: Path) -> None:
+        self.master, self.slave = pty.openpty()
+        tty.setraw(self.slave)
+        tmp = link.with_name(link.name + ".new")
+        os.symlink(os.ttyname(self.slave), tmp)
+        os.replace(tmp, link)
+        self.link = link
+
+    def write(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self.master, view):]
+
+    def unplug(self) -> None:
+        os.unlink(self.link)
+        os.close(self.master)
+        os.close(self.slave)
+
+
+class Device:
+    """Writes a recording's protocol lines at their real rate; lines due while unplugged are never written."""
+
+    def __init__(self, rec) -> None:
+        self.lines = list(recording_to_lines(rec.upper_arm, rec.forearm))
+        self.t_s = np.sort(np.concatenate([rec.upper_arm.t_s, rec.forearm.t_s]), kind="stable")
+        self.next = 0
+        self.t0 = time.monotonic()
+
+    def due(self) -> int:
+        return int(np.searchsorted(self.t_s, time.monotonic() - self.t0, side="right"))
+
+    def stream(self, port: Pty, until_s: float) -> bytes:
+        out = bytearray()
+        end = int(np.searchsorted(self.t_s, until_s, side="right"))
+        while self.next < end:
+            upto = min(self.due(), end)
+            chunk = b"".join(self.lines[self.next:upto])
+            if chunk:
+                port.write(chunk)
+                out += chunk
+            self.next = upto
+            time.sleep(0.005)
+        return bytes(out)
+
+    def skip_to_now(self) -> list[int]:
+        upto = self.due()
+        skipped = list(range(self.next, upto))
+        self.next = max(self.next, upto)
+        return skipped
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory):
+    s = ServerProcess(tmp_path_factory.mktemp("live-serial")).start()
+    yield s
+    s.stop()
+
+
+def test_serial_port_at_real_rate_with_unplug_and_replug(srv, tmp_path, bundles):
+    admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
+    team = admin.ok("POST", "/teams", 201, json={"name": "bullpen"})
+    sim = sim_session(FS_HZ, 1, seed=51)
+    athlete = make_athlete(admin, team["id"], "on the wire", sim)
+    up = admin.upload_zip(athlete["id"], zip_bytes(bundles(FS_HZ, 1, 51)))
+    assert up.status_code == 202, up.text
+    wait_job_done(admin, up.json()["job"]["id"])
+    ref = live_throws(admin, up.json()["session"]["id"])
+    assert len(ref) == 1
+
+    sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
+    link = tmp_path / "ttyIMU"
+    port = Pty(link)
+    snap = admin.ok("POST", f"/live/{sid}/serial", json={"port": str(link), "baudrate": 921600})
+    assert snap["source"] == f"serial:{link}" and snap["state"] == "streaming"
+    live = lambda: admin.ok("GET", f"/live/{sid}")  # noqa: E731
+    wait_for(lambda: live()["device"] == "connected", 10, "the server to open the port")
+    r = admin.post(f"/live/{sid}/serial", json={"port": str(link)})
+    assert r.status_code == 409  # one source at a time
+
+    device = Device(sim.recording)
+    sent = device.stream(port, until_s=UNPLUG_AT_S)
+    wait_for(lambda: live()["stats"]["received_bytes"] == len(sent), 10, "every byte before the unplug")
+    cut = device.next
+    half = device.lines[cut][:25]  # the next line, cut off by the unplug
+    device.next += 1
+    port.write(half)
+    wait_for(lambda: live()["stats"]["received_bytes"] == len(sent) + len(half), 10, "the half line")
+    port.unplug()
+    wait_for(lambda: live()["device"] in ("disconnected", "reconnecting"), 10, "the unplug to be noticed")
+    gone = live()
+    assert gone["state"] == "streaming" and gone["source"] == f"serial:{link}"  # it keeps trying
+    time.sleep(0.6)
+    port = Pty(link)
+    wait_for(lambda: live()["device"] == "connected", 10, "the reconnect")
+    skipped = [cut] + device.skip_to_now()  # the cut line's sample and those due while unplugged
+    after = device.stream(port, until_s=1e9)
+    expected = sent + half + DEVICE_MARKER + after
+    wait_for(lambda: live()["stats"]["received_bytes"] == len(expected), 20, "every byte after the replug")
+    stored = (srv.data / "live" / f"{sid}.txt").read_bytes()
+    assert stored == expected  # every byte the device wrote, verbatim, and where it went away
+
+    st = live()["stats"]
+    assert st["malformed"] == {"truncated_by_disconnect": 1}
+    assert st["examples"][0]["excerpt"] == half.decode()
+    assert len(skipped) > 100 and st["lost_samples"] == len(skipped) and st["clock_restarts"] == 0
+    assert st["lines_ok"] == len(device.lines) - len(skipped)
+    wait_for(lambda: live_throws(admin, sid), 20, "the live throw")
+    assert_same_throws(live_throws(admin, sid), ref, FS_HZ)
+
+    snap = admin.ok("DELETE", f"/live/{sid}/serial")
+    assert snap["source"] is None and snap["state"] == "idle"
+    port.unplug()
+    ended = admin.ok("POST", f"/live/{sid}/end", 202)
+    wait_job_done(admin, ended["job"]["id"])
+    # stopping the port closed the device's stream: the file ends with the marker too
+    assert admin.get(f"/sessions/{sid}/files/live_stream.txt").content == expected + DEVICE_MARKER
+    final = live_throws(admin, sid)
+    assert_same_throws(final, ref, FS_HZ)
