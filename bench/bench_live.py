@@ -9,17 +9,18 @@ websocket client (``/api/v1/live/{id}``, bearer token) sending the protocol byte
 (``simulate_session`` + ``recording_to_lines``: both sensors, seq and magnetometer, ~100 bytes a line).
 
 (a) **Latency**, target ≤ 100 ms. The session is sent at its real rate, in 5 ms chunks (what a serial reader
-    hands over). The same chunks go through an in-process ``LineParser`` + ``LiveAnalyzer`` first: the chunk
-    whose ``feed`` returns a throw is where that throw's still detection ends. Latency = from sending that
-    chunk to the throw being visible, three ways: the websocket's ``throw`` message, the SSE ``event: throw``
-    of ``/live/{id}/events``, and ``GET /throws?session_id=…`` (polled every ``--poll-ms``, default 20 ms,
-    from the earliest send the throw can follow until it is listed, so polling does not load the server the
-    rest of the time; the polls share the server process with the stream's worker, and ``--poll-ms 0``
-    leaves them out). Median and worst over the throws. Baseline: the in-process ``feed`` call of that chunk (the analysis alone). Also printed: the same
-    from the *earliest* chunk after which the throw is complete (an in-process run checking at every chunk
-    instead of every ``LiveSettings.check_every_s`` = 0.25 s of data), which shows what the check cadence
-    adds; the server's worker batches differently when it falls behind, so its checks need not fall on the
-    in-process run's chunks.
+    hands over). The same chunks go through an in-process ``LineParser`` + ``LiveAnalyzer`` first, checking
+    for complete throws at every chunk: the chunk whose ``feed`` returns a throw is where that throw's
+    still detection ends (its after-still is long enough). Latency = from sending that chunk to the throw
+    being visible, three ways: the websocket's ``throw`` message, the SSE ``event: throw`` of
+    ``/live/{id}/events``, and ``GET /throws?session_id=…`` (polled every ``--poll-ms``, default 20 ms, from
+    that send until it is listed, so polling does not load the server the rest of the time; the polls share
+    the server process with the stream's worker, and ``--poll-ms 0`` leaves them out). Median and worst over
+    the throws. Baseline: the in-process ``feed`` call of the chunk that completes the throw with the
+    server's settings (the analysis alone). Also printed: how much later an in-process run with the
+    server's settings (a check every ``LiveSettings.check_every_s`` = 0.25 s of data) reports each throw,
+    and the websocket latency from that chunk (the server's worker merges queued frames when it falls
+    behind, so its checks need not fall on the in-process run's chunks: it can be negative).
 (b) **Ingest rate**, target ≥ 20 × real time. A multi-minute session is sent as fast as the server takes
     it (64 KiB frames; the websocket's flow control paces the sender); timed until every byte is
     acknowledged (``stats.received_bytes``) and until every throw the in-process run finds is stored.
@@ -330,42 +331,41 @@ def main() -> None:
 
     print()
     print("(a) latency: end of a throw's still detection → throw visible (1 kHz, real rate, 5 ms chunks)")
-    print("    from the chunk after which the in-process LiveAnalyzer (the server's settings) reports the throw:")
-    print(f"    {'throw':>5} {'chunk at s':>10} {'websocket ms':>13} {'SSE ms':>8} {'GET /throws ms':>15} "
-          f"{'in-process feed ms':>19}")
-    rows = {"websocket": [], "SSE": [], "GET /throws": []}
-    early = []
-    for i, k in sorted(completes.items()):
+    print("    from the chunk after which the throw is complete (in-process LiveAnalyzer checking at every chunk):")
+    print(f"    {'throw':>5} {'still over s':>12} {'websocket ms':>13} {'SSE ms':>8} {'GET /throws ms':>15} "
+          f"{'feed ms':>8}  {'server settings: +ms  websocket ms':>34}")
+    rows: dict[str, list[float]] = {"websocket": [], "SSE": [], "GET /throws": []}
+    same: list[float] = []
+    for i, k_default in sorted(completes.items()):
+        k = earliest.get(i, k_default)
         t = sent_at[k] if k < len(sent_at) else None
         got = [None if t is None or i not in seen else seen[i] - t
                for seen in (lat.ws_seen, lat.sse_seen, lat.poll_seen)]
         for name, v in zip(rows, got):
             if v is not None:
                 rows[name].append(v)
-        if i in earliest and i in lat.ws_seen:
-            early.append((i, earliest[i], lat.ws_seen[i] - sent_at[earliest[i]]))
-        print(f"    {i:>5} {chunks[k][0]:10.3f} {fmt_ms(got[0]):>13} {fmt_ms(got[1]):>8} {fmt_ms(got[2]):>15} "
-              f"{fmt_ms(feed_s[i]):>19}")
+        ws_default = lat.ws_seen[i] - sent_at[k_default] if i in lat.ws_seen else None
+        if ws_default is not None:
+            same.append(ws_default)
+        print(f"    {i:>5} {chunks[k][0]:12.3f} {fmt_ms(got[0]):>13} {fmt_ms(got[1]):>8} {fmt_ms(got[2]):>15} "
+              f"{fmt_ms(feed_s[i]):>8}  {(k_default - k) * CHUNK_S * 1000:>+21.0f} {fmt_ms(ws_default):>12}")
     extra = sorted(set(lat.ws_seen) - set(completes))
     if extra:
         print(f"    the server also reported throw(s) {extra}, which the in-process run did not")
     base = statistics.median(feed_s.values()) if feed_s else float("nan")
     for name, v in rows.items():
         if not v:
-            print(f"    {name:<12} no throw seen")
+            print(f"    {name:<12} not measured" + (" (--poll-ms 0)" if name == "GET /throws" else ""))
             continue
         med, worst = statistics.median(v), max(v)
         print(f"    {name:<12} median {med * 1000:6.1f} ms, worst {worst * 1000:6.1f} ms ({len(v)} of "
               f"{len(completes)} throws)  target ≤ {TARGET_LATENCY_S * 1000:.0f} ms "
               f"{'OK' if worst <= TARGET_LATENCY_S else 'OVER'}   median ÷ in-process feed {med / base:.1f}")
-    if early:
-        print("    from the earliest chunk after which the throw is complete (completion checked at every chunk,")
-        print("    i.e. without LiveSettings.check_every_s = 0.25 s between checks): websocket")
-        for i, k, v in early:
-            print(f"    {i:>5} {chunks[k][0]:10.3f} {v * 1000:13.1f}   (the server's settings report it "
-                  f"{(completes[i] - k) * CHUNK_S * 1000:.0f} ms of data later in-process)")
-        v = [x for _, _, x in early]
-        print(f"    {'websocket':<12} median {statistics.median(v) * 1000:6.1f} ms, worst {max(v) * 1000:6.1f} ms")
+    if same:
+        print("    server settings: with a check every LiveSettings.check_every_s = 0.25 s of data, the in-process run")
+        print(f"    reports each throw '+ms' later; from that chunk the websocket shows it median "
+              f"{statistics.median(same) * 1000:.1f} ms, worst {max(same) * 1000:.1f} ms")
+        print("    (it can be negative: the server's checks need not fall on the in-process run's chunks)")
     print()
     print(f"(b) sustained ingest: {dur_b:.0f} s session sent as fast as the server takes it")
     if ing["acked"] is None:

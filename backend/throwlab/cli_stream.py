@@ -393,7 +393,13 @@ class Streamer:
             source.run(lambda b: hand_over(self._on_batch, b.raw, b.malformed, b.stats), stop,
                        lambda status: hand_over(self._on_device, status))
         except Exception as exc:  # noqa: BLE001 - report it rather than hang with a dead reader
-            hand_over(self._stop_with, f"serial port {self.s.port}: {exc}", 1)
+            hand_over(self._serial_failed, f"serial port {self.s.port}: {type(exc).__name__}: {exc}")
+
+    def _serial_failed(self, message: str) -> None:
+        """The reader thread died: stop as on Ctrl+C (what was read still reaches the server), exit code 1."""
+        if self._fatal is None:
+            self._fatal, self._fatal_code = message, 1
+        self._stopping.set()
 
     def _on_batch(self, raw: bytes, malformed, stats) -> None:
         self.local_stats = stats

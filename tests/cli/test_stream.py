@@ -14,13 +14,16 @@ stream the server keeps is byte for byte what the device wrote plus the server's
 
 from __future__ import annotations
 
+import fcntl
 import os
 import pty
 import random
 import re
 import signal
+import struct
 import subprocess
 import sys
+import termios
 import threading
 import time
 import tty
@@ -142,6 +145,11 @@ class Pty:
         os.close(self.master)
         os.close(self.slave)
 
+    def wait_read(self, timeout: float = 10.0) -> None:
+        """Until the reader (``throwlab stream``) has taken every byte written (the slave's input queue is empty)."""
+        wait_for(lambda: struct.unpack("i", fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0"))[0] == 0,
+                 timeout, "the reader to take the bytes written", interval=0.01)
+
 
 class Cli:
     """``throwlab stream`` as a subprocess; its stdout and stderr lines collected as they come."""
@@ -235,7 +243,7 @@ class Device(threading.Thread):
                 half = self.lines[upto][:25]
                 self.port.write(half)
                 out += half
-                time.sleep(0.3)  # the half line has reached the reader before the cable goes
+                self.port.wait_read()  # the half line has reached the reader before the cable goes
                 self.port.unplug()
                 time.sleep(self.unplugged_s)
                 self.port = Pty(self.link)
@@ -350,7 +358,9 @@ def test_stream_through_a_server_restart_and_an_unplug(live_server, coach, tmp_p
                b"FA,,0.5,nan,2,3,4,5,6\n", b"UA,-4,0.5,1,2,3,4,5,6\n", b"\x00\xff\xfe\x13garbage\n",
                b"# firmware 1.2.3\n"]
     reasons = ["field_count", "unknown_sensor", "not_a_number", "not_finite", "bad_seq", "field_count", None]
-    unplug_at_s, kill_at_s = 24.6, 6.0  # the unplug falls in the still between the two throws
+    # the server restarts during the alignment trial; the unplug falls in the still after the first throw
+    # (its window ends at 23.8 s, the next move starts after 26.2 s)
+    unplug_at_s, kill_at_s = 24.3, 6.0
     n_lines = 2 * rec.upper_arm.n_samples
     spots = [i for i in range(7, n_lines, 311) if abs(i / (2 * FS_HZ) - unplug_at_s) > 2.5]
     inject = {i: garbage[k % len(garbage)] for k, i in enumerate(spots)}
@@ -358,7 +368,7 @@ def test_stream_through_a_server_restart_and_an_unplug(live_server, coach, tmp_p
     link = tmp_path / "ttyIMU"
     cli = Cli(["--serial", str(link), "--athlete", str(coach.athlete_id), "--server", live_server.url,
                "--ball-mass", "0"], _env(THROWLAB_TOKEN=coach.token))
-    device = Device(rec, link, inject, unplug_at_s, 0.6,
+    device = Device(rec, link, inject, unplug_at_s, 0.4,
                     reconnected=lambda: cli.wait_line(cli.err, "device connected:", 2) or True)
     try:
         cli.wait_line(cli.err, "device connected:", 1)
@@ -436,7 +446,7 @@ def test_stream_through_a_server_restart_and_an_unplug(live_server, coach, tmp_p
 
 def test_status_line_on_a_terminal_then_no_end_and_resume(live_server, coach, tmp_path):
     """On a terminal the status line is drawn in place; --no-end leaves the session live; --resume goes on
-    with it from where the server's stream ends (the second run's device break is marked)."""
+    with it from where the server's stream ends (the second run's device break is marked); SIGTERM ends."""
     rec = simulate_session(SimulationSettings(fs_hz=FS_HZ, n_throws=0, seed=SEED)).recording
     lines = list(recording_to_lines(rec.upper_arm, rec.forearm))
     part1, part2 = b"".join(lines[:600]), b"".join(lines[600:1000])
@@ -492,7 +502,7 @@ def test_status_line_on_a_terminal_then_no_end_and_resume(live_server, coach, tm
         expected = part1 + DEVICE_MARKER + DEVICE_MARKER + part2  # run 1 stopped, run 2 resumed: two breaks
         wait_for(lambda: coach.ok("GET", f"/live/{sid}")["stats"]["received_bytes"] == len(expected), 20,
                  "the server to store the second part")
-        cli.proc.send_signal(signal.SIGINT)
+        cli.proc.send_signal(signal.SIGTERM)  # as a service manager stops it: the same as Ctrl+C
         assert cli.finish() == 0, "\n".join(cli.err)
     finally:
         cli.kill()
