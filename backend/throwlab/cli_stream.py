@@ -754,7 +754,7 @@ class Streamer:
         """Serve connections until finished; reconnect with backoff after each break."""
         import asyncio
 
-        wait = self.s.backoff_s[0]
+        wait, last_retry = self.s.backoff_s[0], ""
         while True:
             if ws is not None:
                 why = await self._serve(ws)
@@ -776,8 +776,12 @@ class Streamer:
             except _Retry as exc:
                 wait = min(2 * wait, self.s.backoff_s[1])
                 self.server_state = f"unreachable ({exc}); next try in {wait:.1f} s"
+                if str(exc) != last_retry:  # each new reason once, not every attempt
+                    last_retry = str(exc)
+                    self.con.err(f"cannot reconnect yet: {exc}; trying again with backoff up to "
+                                 f"{self.s.backoff_s[1]:g} s")
                 continue
-            wait = self.s.backoff_s[0]
+            wait, last_retry = self.s.backoff_s[0], ""
             resend = self.outbox.rewind(received)
             self._report_warnings()
             self.server_state = "connected"
