@@ -58,13 +58,15 @@ READY = "ready: throws are analysed as they end"
 
 @dataclass(frozen=True)
 class LiveSettings:
-    """check_every_s: how often (data time) a throw's completion is checked once a fast motion was seen;
+    """check_every_s: how often (data time) the tail is looked at once a fast motion was seen, until the
+    throw's after-still shows; from then on the check is made at the exact data time the after-still is long
+    enough (so a throw is reported with the batch that completes it, not up to a check period later);
     max_tail_s: past this much data without a throw, the tail is moved up to its latest still window (keeps
     the work bounded while the athlete walks around); pose_moving_dps: forearm speed above which the pose is
     reported as moving."""
 
     analysis: AnalysisSettings = field(default_factory=AnalysisSettings)
-    check_every_s: float = 0.25
+    check_every_s: float = 0.05
     max_tail_s: float = 60.0
     pose_moving_dps: float = 30.0
 
@@ -270,6 +272,9 @@ class LiveAnalyzer:
         need = 2 * int(round(self.settings.analysis.segmentation.window_margin_s * fs))
         done = [k for k, post in enumerate(layout.after) if post.n >= need]
         if not done:
+            if layout.throws:  # its after-still has begun: check again exactly when it is long enough
+                post = layout.after[0]
+                self._next_check_s = float(rec.t_s[post.i0]) + (need - 0.5) / fs
             if rec.t_s[-1] - rec.t_s[0] > self.settings.max_tail_s:
                 self._move_tail(rec, layout)
             return []
