@@ -357,3 +357,50 @@ def test_who_may_stream_and_what_is_refused(srv, admin, teams):
     if uploaded:
         assert admin.get(f"/live/{uploaded[0]['id']}").status_code == 404
     assert admin.ok("GET", "/sessions", params={"status": "live", "limit": 500})["total"] >= 2
+
+
+def test_a_setups_sensor_calibrations_are_applied_live_and_kept_for_the_analysis(srv, admin, teams, bundles):
+    """A live session with a sensor setup: the newest calibration of each of its sensors is applied to the
+    stream (a 5 % gyroscope scale here) and stored as the session's calibration.json, so the live throws and
+    the ended session's analysis equal an upload of the same bundle with that calibration.json."""
+    from datetime import datetime, timezone
+
+    from throwlab.motion.pipeline import analyze_session
+
+    sim = sim_session(FS_HZ, 1, seed=31)
+    team_id = teams["red"]["team_id"]
+    athlete = make_athlete(admin, team_id, "calibrated", sim)
+    scale = {"gyroscope": {"matrix": [[1.05, 0, 0], [0, 1.05, 0], [0, 0, 1.05]]}}
+    cal = {}
+    sensor_ids = {}
+    for imu in ("upper_arm", "forearm"):
+        sensor = admin.ok("POST", "/sensors", 201, json={"team_id": team_id, "serial": f"cal-{imu}"})
+        admin.ok("POST", f"/sensors/{sensor['id']}/calibrations", 201, json={"accelerometer": {}})  # superseded
+        admin.ok("POST", f"/sensors/{sensor['id']}/calibrations", 201, json=scale)
+        cal[imu], sensor_ids[imu] = scale, sensor["id"]
+    today = datetime.now(timezone.utc).date().isoformat()
+    setup = admin.ok("POST", "/setups", 201, json={"athlete_id": athlete["id"], "date": today,
+                                                   "upper_arm_sensor_id": sensor_ids["upper_arm"],
+                                                   "forearm_sensor_id": sensor_ids["forearm"]})
+    up = admin.upload_zip(athlete["id"], zip_bytes({**bundles(FS_HZ, 1, 31),
+                                                    "calibration.json": json.dumps(cal).encode()}))
+    assert up.status_code == 202, up.text
+    wait_job_done(admin, up.json()["job"]["id"])
+    ref = live_throws(admin, up.json()["session"]["id"])
+    uncalibrated = analyze_session(sim.recording, sim.athlete).throws[0]
+
+    sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"], "setup_id": setup["id"]})["session"]["id"]
+    client = LiveClient.open(srv, sid, admin)
+    data = stream_of(sim)
+    client.send_stream(data)
+    client.wait_acked(len(data))
+    client.wait("throw", 1)
+    got = live_throws(admin, sid)
+    assert_same_throws(got, ref, FS_HZ)
+    raw_peak = uncalibrated.peaks["upper_arm_internal_rotation_dps"].value
+    assert abs(got[0]["peak_ir_velocity_dps"] / raw_peak - 1) > 0.03  # the calibration mattered
+    ended = admin.ok("POST", f"/live/{sid}/end", 202)
+    wait_job_done(admin, ended["job"]["id"])
+    assert json.loads(admin.get(f"/sessions/{sid}/files/calibration.json").content) == cal
+    assert_same_throws(live_throws(admin, sid), ref, FS_HZ, rel=1e-4, samples=0)
+    client.close()

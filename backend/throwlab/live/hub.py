@@ -31,7 +31,8 @@ file ends (the websocket's ``hello`` says how many bytes are stored).
 
 Ending (:meth:`LiveHub.end`): the source is stopped, the worker writes what is queued and closes the file,
 the file goes into the raw store as ``live_stream.txt`` (verbatim) beside a ``session.json`` holding the body
-parameters and ball mass the live analysis used, and one transaction adds the session's files, its digest,
+parameters and ball mass the live analysis used (and a ``calibration.json`` with the setup's sensor
+calibrations it applied, if any), and one transaction adds the session's files, its digest,
 the final stats and its analysis job — which moves the status from ``live`` to ``queued``; the job's results
 replace the live throws. At server shutdown every run writes what it has, fsyncs and closes its file; the
 sessions stay ``live`` and resume later.
@@ -56,8 +57,17 @@ from typing import Any, AsyncIterator, Callable, Iterator
 
 import numpy as np
 
+from throwlab.api.schemas import SessionPublic, ThrowPublic
+from throwlab.formats.bundle import athlete_from_json
+from throwlab.formats.calibration_json import parse_bundle_calibration
+from throwlab.formats.results_json import throw_to_dict
+from throwlab.jobs.metrics import throw_metrics
+from throwlab.jobs.worker import ANALYSIS_VERSION, RESULT_ZLIB_LEVEL, ThrowRow, bundle_digest
 from throwlab.live.protocol import LineParser, ParsedBatch, ParseStats
 from throwlab.live.serial_source import CONNECTED, DISCONNECTED, RECONNECTING, SerialSource
+from throwlab.live.session import LiveAnalyzer, LiveSettings
+from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment
+from throwlab.services import live as live_svc
 from throwlab.services.errors import Conflict, Invalid, ServiceError, Unavailable
 
 log = logging.getLogger("throwlab.live")
@@ -144,8 +154,6 @@ def stats_dict(st: ParseStats | None, received_bytes: int, t_last_s: float | Non
 
 def prior_of(alignment: dict | None):
     """A sensor setup's stored alignment (the contract's ``alignment`` object) as a ``PriorAlignment``."""
-    from throwlab.motion.pipeline import PriorAlignment
-
     if not alignment or not all((alignment.get(k) or {}).get("R_seg_imu") for k in IMUS):
         return None
     mag = {k: alignment[k].get("magnetic_reference_g_ut") for k in IMUS}
@@ -316,17 +324,19 @@ class LiveRun:
     """
 
     def __init__(self, hub: "LiveHub", inputs: Any, path: Path, data: bytes) -> None:
-        from throwlab.formats.bundle import athlete_from_json
-        from throwlab.live.session import LiveAnalyzer, LiveSettings
-        from throwlab.motion.pipeline import AnalysisSettings
-
         self.hub, self.inputs, self.path = hub, inputs, path
         self.session_id: int = inputs.session_id
         self.settings = hub.settings
         athlete, _ = athlete_from_json(inputs.athlete_json, file="athlete record")
         self.athlete_json = inputs.athlete_json
+        #: the setup's sensor calibrations as a bundle's calibration.json (applied live; kept for the job)
+        self.calibration_json: bytes | None = None
+        calibration = None
+        if inputs.calibration:
+            self.calibration_json = json.dumps(inputs.calibration, indent=1).encode() + b"\n"
+            calibration = parse_bundle_calibration(self.calibration_json, file="the setup's sensor calibrations")
         self.analyzer = LiveAnalyzer(athlete, LiveSettings(analysis=AnalysisSettings(ball_mass_kg=inputs.ball_mass_kg)),
-                                     prior=prior_of(inputs.setup_alignment))
+                                     prior=prior_of(inputs.setup_alignment), calibration=calibration)
         self.parser = LineParser()
         self.stored_idx: set[int] = set(inputs.stored_idx)
         self.n_throws = len(self.stored_idx)
@@ -593,8 +603,6 @@ class LiveRun:
         return json.dumps(stats_dict(self.stats, self.received_bytes, self.t_last_s), separators=(",", ":"))
 
     def _save_stats(self) -> None:
-        from throwlab.services import live as live_svc
-
         self._last_save = time.monotonic()
         text = self._stats_json()
         if text == self._saved_stats:
@@ -607,12 +615,6 @@ class LiveRun:
             log.exception("live session %s: saving the stats failed", self.session_id)
 
     def _store(self, throws: list) -> None:
-        from throwlab.api.schemas import ThrowPublic
-        from throwlab.formats.results_json import throw_to_dict
-        from throwlab.jobs.metrics import throw_metrics
-        from throwlab.jobs.worker import ANALYSIS_VERSION, RESULT_ZLIB_LEVEL, ThrowRow
-        from throwlab.services import live as live_svc
-
         docs, rows = {}, []
         for th in throws:
             if th.index in self.stored_idx:
@@ -797,8 +799,6 @@ class LiveHub:
                 s._finish()
 
     def _remove_ended_files(self) -> None:
-        from throwlab.services import live as live_svc
-
         with self.db.read() as r:
             ended = live_svc.ended_stream_files(r)
         for path, size in ended:
@@ -856,7 +856,11 @@ class LiveHub:
         while True:
             await asyncio.sleep(self.settings.status_interval_s)
             for sid in list(self._subs):
-                snap = self.snapshot(sid)
+                try:
+                    snap = self.snapshot(sid)
+                except Exception:  # one session's bad state must not stop the others' status events
+                    log.exception("live session %s: building its status failed", sid)
+                    continue
                 if snap is not None and snap != self._last_status.get(sid):
                     self._last_status[sid] = snap
                     self._fanout(sid, {"type": "status", **snap})
@@ -884,8 +888,6 @@ class LiveHub:
         return self._describe_row(row)
 
     def _describe_run(self, run: LiveRun, row: dict) -> dict:
-        from throwlab.api.schemas import SessionPublic
-
         if run.replaying:
             analysis = "resuming: re-reading the stored stream"
         else:
@@ -898,8 +900,6 @@ class LiveHub:
                 "stats": stats_dict(run.stats, run.received_bytes, run.t_last_s)}
 
     def _describe_row(self, row: Any) -> dict:
-        from throwlab.api.schemas import SessionPublic
-
         stats = json.loads(row["live_stats_json"] or "{}") or stats_dict(None, 0, None)
         ended = row["live_ended_at"] is not None
         if not ended:
@@ -932,8 +932,6 @@ class LiveHub:
             return run
 
     def _load_run(self, session_id: int) -> LiveRun:
-        from throwlab.services import live as live_svc
-
         with self.db.read() as r:
             inputs = live_svc.run_inputs(r, session_id)
             row = live_svc.session_row(r, session_id)
@@ -981,15 +979,11 @@ class LiveHub:
         return await asyncio.shield(self._end(session_id, user_id))
 
     async def _end(self, session_id: int, user_id: int | None) -> int:
-        from throwlab.jobs.worker import bundle_digest
-        from throwlab.services import live as live_svc
-
         async with self._end_locks[session_id]:
             run = await self.open_run(session_id)
             try:
                 stats_json = await asyncio.to_thread(run.finish)
-                job_id = await asyncio.to_thread(self._store_end, run, stats_json, user_id, bundle_digest,
-                                                 live_svc)
+                job_id = await asyncio.to_thread(self._store_end, run, stats_json, user_id)
             except BaseException:
                 self._runs.pop(session_id, None)  # finished: a later attach or end reloads it from the file
                 raise
@@ -1004,12 +998,14 @@ class LiveHub:
             log.warning("could not remove %s after ending live session %s", run.path, session_id)
         return job_id
 
-    def _store_end(self, run: LiveRun, stats_json: str, user_id: int | None, bundle_digest, live_svc) -> int:
+    def _store_end(self, run: LiveRun, stats_json: str, user_id: int | None) -> int:
         data = run.path.read_bytes()
         session_json = json.dumps({"athlete": run.athlete_json, "ball_mass_kg": run.inputs.ball_mass_kg},
                                   indent=1).encode() + b"\n"
         files = [(live_svc.STREAM_FILE, self.raw.put(data), len(data)),
                  (live_svc.SESSION_FILE, self.raw.put(session_json), len(session_json))]
+        if run.calibration_json is not None:
+            files.append((live_svc.CALIBRATION_FILE, self.raw.put(run.calibration_json), len(run.calibration_json)))
         digest = bundle_digest({name: sha for name, sha, _ in files})
         with self.db.write() as w:
             return live_svc.finish_live(w, self.runner.queue, run.session_id, user_id, files, digest, stats_json)

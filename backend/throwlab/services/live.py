@@ -30,7 +30,7 @@ from typing import Any
 from throwlab.jobs.worker import ThrowRow
 from throwlab.store.db import to_utc_iso, utc_now_iso
 
-from .errors import Conflict, Forbidden, Invalid, NotFound, ServiceError
+from .errors import Forbidden, Invalid, NotFound, ServiceError
 from .flags import apply_rules
 from .results import THROW_COLUMNS
 from .scope import Scope
@@ -39,9 +39,11 @@ from .throws import THROW_SELECT
 #: The session's ``source`` column for live sessions.
 LIVE_SOURCE = "live"
 #: The names a live session's files get when it ends (the bundle reader reads ``live_stream.txt`` in place
-#: of the two CSVs; ``session.json`` holds the athlete's body parameters and the ball mass used live).
+#: of the two CSVs; ``session.json`` holds the athlete's body parameters and the ball mass used live;
+#: ``calibration.json`` the setup's sensor calibrations the live analysis applied, if any).
 STREAM_FILE = "live_stream.txt"
 SESSION_FILE = "session.json"
+CALIBRATION_FILE = "calibration.json"
 #: Roles that may run a server-side serial source (and list the server's ports).
 SERIAL_ROLES = ("admin", "coach", "staff")
 
@@ -150,7 +152,9 @@ class RunInputs:
     """What the hub needs to (re)start a live session's stream.
 
     athlete_json: the athlete record's body parameters (session.json's ``"athlete"`` format); setup_alignment:
-    the sensor setup's alignment (the output contract's ``alignment`` object) or None; stored_idx: indices of
+    the sensor setup's alignment (the output contract's ``alignment`` object) or None; calibration: the newest
+    calibration of each of the setup's sensors that has one, as a bundle's ``calibration.json`` object
+    (``{"upper_arm": {...}, "forearm": {...}}``; None without a setup or calibrations); stored_idx: indices of
     the throws already stored for the session."""
 
     session_id: int
@@ -159,22 +163,31 @@ class RunInputs:
     ball_mass_kg: float
     athlete_json: dict
     setup_alignment: dict | None
+    calibration: dict | None
     stored_idx: frozenset[int]
     ended: bool
 
 
 def run_inputs(db: Any, session_id: int) -> RunInputs:
-    row = db.execute("SELECT s.id, s.athlete_id, a.body_json, st.alignment_json, ls.path, ls.ball_mass_kg, "
-                     "ls.ended_at FROM sessions s JOIN athletes a ON a.id = s.athlete_id "
-                     "JOIN live_streams ls ON ls.session_id = s.id "
+    row = db.execute("SELECT s.id, s.athlete_id, a.body_json, st.alignment_json, st.upper_arm_sensor_id, "
+                     "st.forearm_sensor_id, ls.path, ls.ball_mass_kg, ls.ended_at FROM sessions s "
+                     "JOIN athletes a ON a.id = s.athlete_id JOIN live_streams ls ON ls.session_id = s.id "
                      "LEFT JOIN sensor_setups st ON st.id = s.setup_id WHERE s.id = ?", (session_id,)).fetchone()
     if row is None:
         raise NotFound(f"live session {session_id} not found")
     idx = frozenset(r[0] for r in db.execute("SELECT idx FROM throws WHERE session_id = ?", (session_id,)))
+    calibration = {}
+    for imu in ("upper_arm", "forearm"):
+        sensor_id = row[f"{imu}_sensor_id"]
+        if sensor_id is not None:
+            cal = db.execute("SELECT calibration_json FROM sensor_calibrations WHERE sensor_id = ? ORDER BY id DESC "
+                             "LIMIT 1", (sensor_id,)).fetchone()
+            if cal is not None:
+                calibration[imu] = json.loads(cal["calibration_json"])
     return RunInputs(session_id=row["id"], athlete_id=row["athlete_id"], path=row["path"],
                      ball_mass_kg=float(row["ball_mass_kg"]), athlete_json=json.loads(row["body_json"]),
                      setup_alignment=json.loads(row["alignment_json"]) if row["alignment_json"] else None,
-                     stored_idx=idx, ended=row["ended_at"] is not None)
+                     calibration=calibration or None, stored_idx=idx, ended=row["ended_at"] is not None)
 
 
 # ---------------------------------------------------------------------------------------------- writing
