@@ -24,6 +24,10 @@ variable                        meaning (default)
                                 goes into the raw store when its session ends
 ``THROWLAB_LIVE_BUFFER_MB``     received live bytes a session holds before they are on disk (8); a source
                                 sending faster waits (back-pressure on its websocket or serial port)
+``THROWLAB_LIVE_SERIAL_PORTS``  the device paths a server-side serial source may open, comma-separated shell
+                                patterns (``/dev/ttyUSB*,/dev/ttyACM*,/dev/ttyS*,/dev/ttyAMA*,/dev/rfcomm*,
+                                /dev/serial/by-id/*,/dev/serial/by-path/*``): never terminals such as
+                                ``/dev/pts/*``
 ``THROWLAB_TEST_WORKER_STAGE_DELAY_S``  **tests only**: the worker sleeps this long at every progress stage of an
                                 analysis (0 = off), so a test can kill the server while a job is running
 ==============================  ===============================================================================
@@ -64,6 +68,8 @@ class ServerSettings(BaseSettings):
     frontend_dir: Path | None = None
     live_dir: Path | None = None
     live_buffer_mb: float = Field(8.0, gt=0, le=1024)
+    live_serial_ports: str = ("/dev/ttyUSB*,/dev/ttyACM*,/dev/ttyS*,/dev/ttyAMA*,/dev/rfcomm*,/dev/serial/by-id/*,"
+                              "/dev/serial/by-path/*")
     test_worker_stage_delay_s: float = Field(0.0, ge=0)
 
     @property
@@ -77,6 +83,11 @@ class ServerSettings(BaseSettings):
     def live_path(self) -> Path:
         """The folder of live sessions' raw stream files (explicit, or ``<data dir>/live``)."""
         return self.live_dir if self.live_dir is not None else self.data_path / "live"
+
+    @property
+    def live_serial_patterns(self) -> tuple[str, ...]:
+        """``THROWLAB_LIVE_SERIAL_PORTS`` as a tuple of shell patterns."""
+        return tuple(p.strip() for p in self.live_serial_ports.split(",") if p.strip())
 
     @property
     def max_upload_bytes(self) -> int:

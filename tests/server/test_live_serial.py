@@ -82,13 +82,19 @@ class Device:
 
 
 @pytest.fixture(scope="module")
-def srv(tmp_path_factory):
-    s = ServerProcess(tmp_path_factory.mktemp("live-serial")).start()
+def ports(tmp_path_factory) -> Path:
+    """The folder of the device links (the only ports the server may open)."""
+    return tmp_path_factory.mktemp("ports")
+
+
+@pytest.fixture(scope="module")
+def srv(tmp_path_factory, ports):
+    s = ServerProcess(tmp_path_factory.mktemp("live-serial"), THROWLAB_LIVE_SERIAL_PORTS=f"{ports}/tty*").start()
     yield s
     s.stop()
 
 
-def test_serial_port_at_real_rate_with_unplug_and_replug(srv, tmp_path, bundles):
+def test_serial_port_at_real_rate_with_unplug_and_replug(srv, ports, bundles):
     admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
     team = admin.ok("POST", "/teams", 201, json={"name": "bullpen"})
     sim = sim_session(FS_HZ, 1, seed=51)
@@ -100,7 +106,7 @@ def test_serial_port_at_real_rate_with_unplug_and_replug(srv, tmp_path, bundles)
     assert len(ref) == 1
 
     sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
-    link = tmp_path / "ttyIMU"
+    link = ports / "ttyIMU"
     port = Pty(link)
     snap = admin.ok("POST", f"/live/{sid}/serial", json={"port": str(link), "baudrate": 921600})
     assert snap["source"] == f"serial:{link}" and snap["state"] == "streaming"

@@ -27,7 +27,8 @@ FS_HZ = 250.0
 
 @pytest.fixture(scope="module")
 def srv(tmp_path_factory):
-    s = ServerProcess(tmp_path_factory.mktemp("live")).start()
+    root = tmp_path_factory.mktemp("live")
+    s = ServerProcess(root, THROWLAB_LIVE_SERIAL_PORTS=f"/dev/ttyUSB*,{root}/*.db").start()
     yield s
     s.stop()
 
@@ -282,7 +283,7 @@ def test_two_live_sessions_at_once_do_not_mix(srv, admin, teams):
 
 
 def test_who_may_stream_and_what_is_refused(srv, admin, teams):
-    red, blue = teams["red"], teams["blue"]
+    red = teams["red"]
     sim = sim_session(FS_HZ, 1, seed=31)
     athlete = make_athlete(admin, red["team_id"], "guarded", sim)
     coach, staff, player = (login(srv, f"red-{r}@test") for r in ("coach", "staff", "player"))
@@ -331,11 +332,15 @@ def test_who_may_stream_and_what_is_refused(srv, admin, teams):
     assert isinstance(staff.ok("GET", "/live/ports"), list)
     assert player.post(f"/live/{mine['session']['id']}/serial", json={"port": "/dev/null"}).status_code == 403
     assert player.post(f"/live/{sid}/serial", json={"port": "/dev/null"}).status_code == 404
-    r = coach.post(f"/live/{sid}/serial", json={"port": "/dev/ttyNOPE0"})
-    assert r.status_code == 422 and r.json()["field"] == "port" and "/dev/ttyNOPE0" in r.json()["detail"]
+    r = coach.post(f"/live/{sid}/serial", json={"port": "/dev/ttyUSB97"})
+    assert r.status_code == 422 and r.json()["field"] == "port" and "no serial device at /dev/ttyUSB97" in \
+        r.json()["detail"]
     r = coach.post(f"/live/{sid}/serial", json={"port": "socket://10.0.0.1:4000"})
     assert r.status_code == 422 and r.json()["field"] == "port"
-    r = coach.post(f"/live/{sid}/serial", json={"port": str(srv.db)})
+    for terminal in ("/dev/tty", "/dev/pts/0"):  # never someone's keyboard
+        r = coach.post(f"/live/{sid}/serial", json={"port": terminal})
+        assert r.status_code == 422 and "THROWLAB_LIVE_SERIAL_PORTS" in r.json()["detail"]
+    r = coach.post(f"/live/{sid}/serial", json={"port": str(srv.db)})  # allowed here, but a plain file
     assert r.status_code == 422 and "not a serial device" in r.json()["detail"]
     assert coach.request("DELETE", f"/live/{sid}/serial").status_code == 422
 

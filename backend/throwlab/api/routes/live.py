@@ -4,6 +4,7 @@ websocket stream. Thin: access rules in :mod:`throwlab.services.live`, streaming
 from __future__ import annotations
 
 import asyncio
+import fnmatch
 import json
 import logging
 import os
@@ -121,11 +122,11 @@ async def end_live(session_id: int, request: Request, scope: ScopeDep, db: DbDep
 
 @router.post("/{session_id}/serial", response_model=LiveSession)
 async def start_serial(session_id: int, body: SerialStart, request: Request, scope: ScopeDep,
-                       db: DbDep) -> LiveSession:
+                       db: DbDep, settings: SettingsDep) -> LiveSession:
     """Stream from a serial port of the server's machine (admins, coaches, staff); it reconnects by itself
-    after an unplug. 409 if a source is attached."""
+    after an unplug. 409 if a source is attached. The port must match THROWLAB_LIVE_SERIAL_PORTS."""
     await asyncio.to_thread(_read, db, svc.require_serial, scope, session_id)
-    _check_port(body.port)
+    _check_port(body.port, settings.live_serial_patterns)
     await _hub(request).start_serial(session_id, body.port, body.baudrate)
     row = await asyncio.to_thread(_read, db, svc.get_live, scope, session_id)
     return _describe(request, row)
@@ -201,12 +202,17 @@ def _ended(db: Any, scope: Scope, session_id: int, job_id: int) -> LiveEnded:
     return LiveEnded(session=SessionPublic.of(row), job=JobPublic.of(job))
 
 
-def _check_port(port: str) -> None:
-    """A serial device path of this machine (a character device; symlinks such as /dev/serial/by-id/… are
-    fine). Pyserial URLs (socket://, rfc2217://) are refused: they would make the server connect anywhere."""
+def _check_port(port: str, patterns: tuple[str, ...]) -> None:
+    """A serial device path of this machine allowed by ``patterns`` (THROWLAB_LIVE_SERIAL_PORTS; the path as
+    given, so /dev/serial/by-id/… symlinks work) that is a character device. Pyserial URLs (socket://,
+    rfc2217://) are refused: they would make the server connect anywhere; so are terminals (/dev/pts/*,
+    /dev/tty) unless the server's owner allows them: the server would read someone's keyboard."""
     if "://" in port or not os.path.isabs(port):
         raise Invalid(f"port must be the absolute path of a serial device of the server (e.g. /dev/ttyUSB0), "
                       f"not {port!r}; GET /api/v1/live/ports lists them", field="port")
+    if not any(fnmatch.fnmatchcase(port, p) for p in patterns):
+        raise Invalid(f"{port} is not among the serial ports this server may open ({', '.join(patterns)}; "
+                      f"THROWLAB_LIVE_SERIAL_PORTS)", field="port")
     try:
         st = os.stat(port)
     except OSError as exc:
