@@ -6,12 +6,17 @@ first requeues jobs a dead server left running — and the live hub (``app.state
 streams, :mod:`throwlab.live.hub`). Shut-down reverses it: live streams are written and closed (the sessions
 stay live and resume later), running jobs go back to the queue.
 
+Once started, the objects made so far (modules, the app, settings) are frozen out of the garbage collector
+(``gc.freeze``): a full collection — which the ~1 MB of lists of a 1 kHz throw's result readily triggers — then
+scans only what came later, instead of pausing a live throw's storing for tens of milliseconds.
+
 Run it with one uvicorn process (the default): the server process is the database's single writer, and a
 second one on the same data folder refuses to start.
 """
 
 from __future__ import annotations
 
+import gc
 import importlib
 import importlib.util
 import logging
@@ -98,6 +103,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             await runner.start()
             try:
                 await hub.start()
+                gc.collect()
+                gc.freeze()
                 try:
                     yield
                 finally:
