@@ -10,8 +10,9 @@ One :class:`LiveRun` per live session that a source has attached to since the se
   and published. The event loop never parses, analyses or touches the file;
 - **sources** put bytes into the run's inbox (bounded: a producer waits when the worker is behind, which
   pushes back on the websocket's TCP stream or the serial thread): the websocket route, or a
-  :class:`~throwlab.live.serial_source.SerialSource` thread the hub runs for a port of this machine. One
-  source at a time;
+  :class:`~throwlab.live.serial_source.SerialSource` thread the hub runs for a port of this machine (its
+  parser replaced by a pass-through, so what the port delivers — a partial line too — is stored before
+  anything parses it, and the run's parser is the stream's only one). One source at a time;
 - **events** go to subscribers (:meth:`LiveHub.subscribe`, async iterators on the event loop): ``throw``,
   ``pose`` (≤ 30/s while the arm moves), ``status`` (the :meth:`LiveHub.snapshot`, on change, ≤ 2/s) and
   ``ended``. A subscriber that does not keep up keeps only the newest pose and status; throws and ``ended``
