@@ -31,7 +31,7 @@ import argparse
 import os
 import sys
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 #: What the server appends to the raw stream when the client reports ``{"type": "device", "state":
 #: "disconnected"}`` (``docs/live_api.md``, life of a live session, step 3): the line cut off by the

@@ -12,7 +12,7 @@ import httpx
 import numpy as np
 import pytest
 
-from tests.server.conftest import ServerProcess, wait_for
+from tests.server.conftest import ServerProcess
 
 CHROMIUM = shutil.which("chromium") or "/usr/bin/chromium"
 PASSWORD = "demo-password-1"

@@ -26,12 +26,12 @@ import sys
 import termios
 import threading
 import time
-import tty
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.live.pty_device import Pty as BasePty
 from throwlab.cli_stream import DEVICE_MARKER, Outbox, marker_size
 from throwlab.formats.bundle import write_bundle
 from throwlab.live import recording_to_lines
@@ -121,29 +121,8 @@ def test_outbox_frames_end_at_line_ends():
 # ------------------------------------------------------------------------------------------- the device
 
 
-class Pty:
-    """A pseudo-terminal whose slave is reachable at ``link`` (a symlink, replaced atomically).
-
-    (The helper of tests/live/test_serial.py.)"""
-
-    def __init__(self, link: Path) -> None:
-        self.master, self.slave = pty.openpty()
-        tty.setraw(self.slave)  # no echo, no CR/NL translation before pyserial configures the port
-        tmp = link.with_name(link.name + ".new")
-        os.symlink(os.ttyname(self.slave), tmp)
-        os.replace(tmp, link)
-        self.link = link
-
-    def write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:
-            view = view[os.write(self.master, view):]
-
-    def unplug(self) -> None:
-        """The device goes: both ends closed, the path removed."""
-        os.unlink(self.link)
-        os.close(self.master)
-        os.close(self.slave)
+class Pty(BasePty):
+    """The shared pty device (tests/live/pty_device.py), and a wait for the reader to take what was written."""
 
     def wait_read(self, timeout: float = 10.0) -> None:
         """Until the reader (``throwlab stream``) has taken every byte written (the slave's input queue is empty)."""

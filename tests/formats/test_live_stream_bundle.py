@@ -61,3 +61,19 @@ def test_csvs_win_over_a_stream(tmp_path, sim):
     b = load_bundle(tmp_path)
     assert b.recording.upper_arm.n_samples == sim.recording.upper_arm.n_samples and b.warnings == ()
     assert json.loads(b.raw_files["session.json"])["athlete"]["handedness"] == "left"
+
+
+def test_a_device_restart_marked_in_the_stream_reads_as_a_restart(tmp_path, sim):
+    """The live server marks where the device went away; a device that came back with its clock restarted
+    continues the session after a gap (not read as time going backwards), a cut-off line is malformed."""
+    from throwlab.live.protocol import DEVICE_MARKER
+
+    up, fa = sim.recording.upper_arm, sim.recording.forearm
+    a = b"".join(recording_to_lines(up.slice(0, 400), fa.slice(0, 400)))
+    b = b"".join(recording_to_lines(up.slice(0, 300), fa.slice(0, 300)))
+    (tmp_path / LIVE_STREAM_FILE).write_bytes(a + b"upper_arm,400,1.60" + DEVICE_MARKER + b)
+    bundle = load_bundle(tmp_path)
+    t = bundle.recording.t_s
+    assert t.size == 700 and np.all(np.diff(t) > 0) and t[400] - t[399] >= 1.0
+    text = " ".join(bundle.warnings)
+    assert "1 malformed lines skipped" in text and "restarted 1 time" in text

@@ -8,16 +8,15 @@ path disappears); replugging makes a new pty and points the symlink at it.
 from __future__ import annotations
 
 import os
-import pty
 import threading
 import time
-import tty
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from tests.live.pty_device import Pty
 from throwlab.live import ParsedBatch, SerialSource, recording_to_lines
 from throwlab.live.protocol import TRUNCATED_BY_DISCONNECT
 from throwlab.motion.recording import ArmRecording
@@ -38,29 +37,6 @@ def arm_slice(rec: ArmRecording, seconds: float) -> ArmRecording:
 
 
 # ------------------------------------------------------------------------------------------- the device
-
-
-class Pty:
-    """A pseudo-terminal whose slave is reachable at ``link`` (a symlink, replaced atomically)."""
-
-    def __init__(self, link: Path) -> None:
-        self.master, self.slave = pty.openpty()
-        tty.setraw(self.slave)  # no echo, no CR/NL translation before pyserial configures the port
-        tmp = link.with_name(link.name + ".new")
-        os.symlink(os.ttyname(self.slave), tmp)
-        os.replace(tmp, link)
-        self.link = link
-
-    def write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:
-            view = view[os.write(self.master, view):]
-
-    def unplug(self) -> None:
-        """The device goes: both ends closed, the path removed."""
-        os.unlink(self.link)
-        os.close(self.master)
-        os.close(self.slave)
 
 
 @dataclass

@@ -8,16 +8,14 @@ opens the slave through a symlink, as it opens any serial device.
 
 from __future__ import annotations
 
-import os
-import pty
 import time
-import tty
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from throwlab.live.hub import DEVICE_MARKER
+from tests.live.pty_device import Pty
+from throwlab.live.protocol import DEVICE_MARKER
 from throwlab.live.protocol import recording_to_lines
 
 from .conftest import ADMIN_EMAIL, ADMIN_PASSWORD, Api, ServerProcess, wait_for, zip_bytes
@@ -25,28 +23,6 @@ from .live_support import assert_same_throws, live_throws, make_athlete, sim_ses
 
 FS_HZ = 250.0
 UNPLUG_AT_S = 15.0  # in the still between the alignment trial and the throw (device time)
-
-
-class Pty:
-    """A pseudo-terminal whose slave is reachable at ``link`` (a symlink, replaced atomically)."""
-
-    def __init__(self, link: Path) -> None:
-        self.master, self.slave = pty.openpty()
-        tty.setraw(self.slave)
-        tmp = link.with_name(link.name + ".new")
-        os.symlink(os.ttyname(self.slave), tmp)
-        os.replace(tmp, link)
-        self.link = link
-
-    def write(self, data: bytes) -> None:
-        view = memoryview(data)
-        while view:
-            view = view[os.write(self.master, view):]
-
-    def unplug(self) -> None:
-        os.unlink(self.link)
-        os.close(self.master)
-        os.close(self.slave)
 
 
 class Device:

@@ -357,7 +357,7 @@ def test_who_may_stream_and_what_is_refused(srv, admin, teams):
 
     # a live session is not analysed while it streams; an uploaded session is not a live one
     r = coach.post(f"/sessions/{sid}/reanalyze")
-    assert r.status_code == 409, r.text
+    assert r.status_code == 409 and "end it first" in r.json()["detail"], r.text
     uploaded = [s for s in admin.ok("GET", "/sessions", params={"limit": 500})["items"] if s["source"] != "live"]
     if uploaded:
         assert admin.get(f"/live/{uploaded[0]['id']}").status_code == 404

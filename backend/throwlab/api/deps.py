@@ -11,7 +11,9 @@ import time
 from datetime import datetime, timezone
 from typing import Annotated, Callable
 
-from fastapi import Depends, Query, Request
+from urllib.parse import urlsplit
+
+from fastapi import Depends, Query, Request, WebSocket
 from pydantic import BaseModel, Field
 
 from throwlab.jobs.queue import SQLiteJobQueue
@@ -59,33 +61,44 @@ QueueDep = Annotated[SQLiteJobQueue, Depends(get_queue)]
 RawDep = Annotated[RawStore, Depends(get_raw)]
 
 
-def _bearer(request: Request) -> str | None:
-    header = request.headers.get("authorization", "")
-    scheme, _, value = header.partition(" ")
+def _bearer(headers) -> str | None:
+    scheme, _, value = headers.get("authorization", "").partition(" ")
     if scheme.lower() == "bearer" and value.strip():
         return value.strip()
     return None
 
 
+def _user_for_bearer(db: Database, token: str) -> User:
+    with db.read() as r:
+        found = auth.user_for_bearer(r, token)
+    if found is None:
+        raise Unauthorized("invalid, expired or revoked token")
+    user, token_id, last_used = found
+    if last_used is None or _age_s(last_used) > TOKEN_TOUCH_S:
+        with db.write() as w:
+            auth.touch_token(w, token_id)
+    return user
+
+
+def _user_for_cookie(db: Database, cookie: str) -> User:
+    with db.read() as r:
+        user = auth.user_for_session(r, cookie)
+    if user is None:
+        raise Unauthorized("your login has expired; log in again")
+    return user
+
+
+_LOG_IN = "log in first (POST /api/v1/auth/login), or send Authorization: Bearer <token>"
+
+
 def get_current_user(request: Request, db: DbDep, settings: SettingsDep) -> User:
-    token = _bearer(request)
+    token = _bearer(request.headers)
     if token is not None:
-        with db.read() as r:
-            found = auth.user_for_bearer(r, token)
-        if found is None:
-            raise Unauthorized("invalid, expired or revoked token")
-        user, token_id, last_used = found
-        if last_used is None or _age_s(last_used) > TOKEN_TOUCH_S:
-            with db.write() as w:
-                auth.touch_token(w, token_id)
         request.state.auth = "bearer"
-        return user
+        return _user_for_bearer(db, token)
     cookie = request.cookies.get(SESSION_COOKIE)
     if cookie:
-        with db.read() as r:
-            user = auth.user_for_session(r, cookie)
-        if user is None:
-            raise Unauthorized("your login has expired; log in again")
+        user = _user_for_cookie(db, cookie)
         if request.method not in SAFE_METHODS:
             secret = settings.secret_key.get_secret_value()
             if not auth.csrf_ok(secret, cookie, request.headers.get(CSRF_HEADER), request.cookies.get(CSRF_COOKIE)):
@@ -94,7 +107,27 @@ def get_current_user(request: Request, db: DbDep, settings: SettingsDep) -> User
         request.state.auth = "cookie"
         request.state.session_token = cookie
         return user
-    raise Unauthorized("log in first (POST /api/v1/auth/login), or send Authorization: Bearer <token>")
+    raise Unauthorized(_LOG_IN)
+
+
+def websocket_user(ws: WebSocket) -> User:
+    """A websocket's user, found as :func:`get_current_user` finds it: a bearer token, else the session
+    cookie — whose ``Origin`` header must name this server, in place of the CSRF token a browser websocket
+    cannot send (so another site's page cannot open it with the user's cookie). Blocking: call it in a
+    thread. Raises Unauthorized / Forbidden."""
+    db: Database = ws.app.state.db
+    token = _bearer(ws.headers)
+    if token is not None:
+        return _user_for_bearer(db, token)
+    cookie = ws.cookies.get(SESSION_COOKIE)
+    if not cookie:
+        raise Unauthorized(_LOG_IN)
+    user = _user_for_cookie(db, cookie)
+    origin = ws.headers.get("origin")
+    if not origin or urlsplit(origin).netloc.lower() != (ws.headers.get("host") or "").lower():
+        raise Forbidden(f"a websocket using the login cookie must come from this server's own pages (Origin "
+                        f"{origin or 'missing'}); scripts use a bearer token")
+    return user
 
 
 def _age_s(iso: str) -> float:

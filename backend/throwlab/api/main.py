@@ -17,8 +17,6 @@ second one on the same data folder refuses to start.
 from __future__ import annotations
 
 import gc
-import importlib
-import importlib.util
 import logging
 import secrets
 import sys
@@ -43,7 +41,7 @@ from throwlab.store.migrate import migrate
 from throwlab.store.raw import LocalRawStore
 
 from .limits import BodySizeLimit
-from .routes import athletes, auth, dashboard, flags, jobs, live, sensors, sessions, teams, throws, users
+from .routes import athletes, auth, dashboard, flags, jobs, live, live_view, sensors, sessions, teams, throws, users
 
 API_PREFIX = "/api/v1"
 log = logging.getLogger("throwlab.server")
@@ -108,6 +106,9 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 try:
                     yield
                 finally:
+                    views = getattr(app.state, "live_views", None)  # made on first use (routes/live_view.py)
+                    if views is not None:
+                        await views.close()
                     await hub.stop()
             finally:
                 await runner.stop()
@@ -130,8 +131,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     for module in (auth, users, teams, athletes, sensors, sessions, jobs, throws, flags, dashboard):
         app.include_router(module.router, prefix=API_PREFIX)
-    if importlib.util.find_spec("throwlab.api.routes.live_view") is not None:  # the live 3-D view, when present
-        app.include_router(importlib.import_module("throwlab.api.routes.live_view").router, prefix=API_PREFIX)
+    app.include_router(live_view.router, prefix=API_PREFIX)  # the live 3-D view (viser, proxied)
     app.include_router(live.router, prefix=API_PREFIX)
     app.include_router(dashboard.assets)  # /viewer/ (viser's client) and /vendor/plotly.min.js
 

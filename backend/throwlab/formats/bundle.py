@@ -203,10 +203,10 @@ def _common_top_folder(names: list[str]) -> str:
 def _read_live_stream(data: bytes) -> tuple[ImuRecording, ImuRecording, list[str]]:
     """A stored live stream → the two IMUs on their shared times, and warnings for what was skipped."""
     from throwlab.live.assemble import assemble
-    from throwlab.live.protocol import LineParser
+    from throwlab.live.protocol import LineParser, stream_batches
 
-    parser = LineParser()
-    batches = [parser.feed(data), parser.flush()]
+    parser = LineParser()  # fed as the live server fed it: flushed at each device-disconnect marker
+    batches = [*stream_batches(parser, data), parser.flush()]
     rec, asm = assemble(batches)
     st = parser.stats
     warnings = []

@@ -5,6 +5,7 @@ reconnects when the device is unplugged.
 """
 
 from throwlab.live.protocol import (
+    DEVICE_MARKER,
     REASONS,
     SENSORS,
     LineParser,
@@ -15,10 +16,12 @@ from throwlab.live.protocol import (
     format_line,
     format_lines,
     recording_to_lines,
+    stream_batches,
 )
 from throwlab.live.serial_source import SerialSource
 
 __all__ = [
+    "DEVICE_MARKER",
     "REASONS",
     "SENSORS",
     "LineParser",
@@ -30,4 +33,5 @@ __all__ = [
     "format_line",
     "format_lines",
     "recording_to_lines",
+    "stream_batches",
 ]

@@ -10,9 +10,9 @@ One :class:`LiveRun` per live session that a source has attached to since the se
   and published. The event loop never parses, analyses or touches the file;
 - **sources** put bytes into the run's inbox (bounded: a producer waits when the worker is behind, which
   pushes back on the websocket's TCP stream or the serial thread): the websocket route, or a
-  :class:`~throwlab.live.serial_source.SerialSource` thread the hub runs for a port of this machine (its
-  parser replaced by a pass-through, so what the port delivers — a partial line too — is stored before
-  anything parses it, and the run's parser is the stream's only one). One source at a time;
+  :class:`~throwlab.live.serial_source.SerialSource` thread the hub runs for a port of this machine
+  (``run_raw``: what the port delivers — a partial line too — is stored before anything parses it, and the
+  run's parser is the stream's only one). One source at a time;
 - **events** go to subscribers (:meth:`LiveHub.subscribe`, async iterators on the event loop): ``throw``,
   ``pose`` (≤ 30/s while the arm moves), ``status`` (the :meth:`LiveHub.snapshot`, on change, ≤ 2/s) and
   ``ended``. A subscriber that does not keep up keeps only the newest pose and status; throws and ``ended``
@@ -22,7 +22,8 @@ Device breaks. When a device goes away (a websocket client's ``{"type": "device"
 the server's serial port unplugged or stopped, a serial source attaching after other bytes), the parser is
 flushed — a half-received line is dropped as ``truncated_by_disconnect`` and a restarted device clock is
 recognised — and :data:`DEVICE_MARKER` is appended to the file and parsed like any bytes. Whoever re-reads the
-file (a restarted server here, :func:`stream_batches`; the bundle reader for the analysis job) flushes before
+file (a restarted server here, :func:`~throwlab.live.protocol.stream_batches`; the bundle reader for the
+analysis job) flushes before
 each marker and so sees exactly what the live parser saw.
 
 Resuming. After a restart a session still ``live`` keeps its file. The first source to attach (or an end)
@@ -54,9 +55,10 @@ import weakref
 import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, AsyncIterator, Callable, Iterator
+from typing import Any, AsyncIterator, Callable
 
 import numpy as np
+import orjson
 
 from throwlab.api.schemas import SessionPublic, ThrowPublic
 from throwlab.formats.bundle import athlete_from_json
@@ -64,7 +66,7 @@ from throwlab.formats.calibration_json import parse_bundle_calibration
 from throwlab.formats.results_json import throw_to_dict
 from throwlab.jobs.metrics import throw_metrics
 from throwlab.jobs.worker import ANALYSIS_VERSION, RESULT_ZLIB_LEVEL, ThrowRow, bundle_digest
-from throwlab.live.protocol import LineParser, ParsedBatch, ParseStats
+from throwlab.live.protocol import DEVICE_MARKER, LineParser, ParsedBatch, ParseStats, stream_batches
 from throwlab.live.serial_source import CONNECTED, DISCONNECTED, RECONNECTING, SerialSource
 from throwlab.live.session import LiveAnalyzer, LiveSettings
 from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment
@@ -74,21 +76,17 @@ from throwlab.services.errors import Conflict, Invalid, ServiceError, Unavailabl
 log = logging.getLogger("throwlab.live")
 
 #: Appended to the raw stream (and parsed) where a device went away; readers flush their parser before it.
-DEVICE_MARKER = b"\n# throwlab: device disconnected\n"
 #: The analysis version stored with throws found live (the end-of-session job's results replace them).
 LIVE_VERSION_SUFFIX = " (live)"
 IMUS = ("upper_arm", "forearm")
 #: Event types a slow subscriber may miss (only the newest of each is kept).
 COALESCED = ("pose", "status")
 
-try:  # a 1 kHz throw's contract JSON is ~1 MB: orjson writes it ~5x faster than json (same values), if present
-    import orjson as _orjson
+def _json_bytes(obj: dict) -> bytes:
+    """A throw's contract JSON (~1 MB at 1 kHz): orjson writes it ~5× faster than json (same values),
+    which matters for the ≤ 100 ms from a throw's end to it being visible."""
+    return orjson.dumps(obj)
 
-    def _json_bytes(obj: dict) -> bytes:
-        return _orjson.dumps(obj)
-except ImportError:  # pragma: no cover - depends on the environment
-    def _json_bytes(obj: dict) -> bytes:
-        return json.dumps(obj, separators=(",", ":")).encode()
 
 WEBSOCKET = "websocket"
 SERIAL = "serial"
@@ -120,24 +118,6 @@ class StreamClosed(ServiceError):
 # ------------------------------------------------------------------------------------------ pure helpers
 
 
-def stream_batches(parser: LineParser, data: bytes, chunk_bytes: int = 256 << 10) -> Iterator[ParsedBatch]:
-    """A stored raw stream, fed to ``parser`` as the live server fed it: in pieces of ``chunk_bytes``, and
-    ``parser.flush()`` before each :data:`DEVICE_MARKER` (whose bytes are then fed like any others).
-
-    Yields every batch (the flush batches too); joining their ``raw`` gives ``data`` back."""
-    pos = 0
-    while pos <= len(data):
-        at = data.find(DEVICE_MARKER, pos)
-        end = len(data) if at < 0 else at
-        for i in range(pos, end, chunk_bytes):
-            yield parser.feed(data[i:min(i + chunk_bytes, end)])
-        if at < 0:
-            return
-        yield parser.flush()
-        yield parser.feed(DEVICE_MARKER)
-        pos = at + len(DEVICE_MARKER)
-
-
 def stats_dict(st: ParseStats | None, received_bytes: int, t_last_s: float | None) -> dict:
     """The contract's ``Stats`` object (docs/live_api.md) of a stream's running counts."""
     if st is None:
@@ -160,33 +140,6 @@ def prior_of(alignment: dict | None):
     mag = {k: alignment[k].get("magnetic_reference_g_ut") for k in IMUS}
     return PriorAlignment({k: np.asarray(alignment[k]["R_seg_imu"], dtype=float) for k in IMUS},
                           {k: None if v is None else np.asarray(v, dtype=float) for k, v in mag.items()})
-
-
-class _RawBytes:
-    """A pass-through "batch": the bytes as read, nothing parsed."""
-
-    __slots__ = ("raw",)
-    malformed = ()
-
-    def __init__(self, raw: bytes) -> None:
-        self.raw = raw
-
-
-class _Unparsed:
-    """Stands in for :attr:`SerialSource.parser`: every chunk is handed on as read (a partial line too), so
-    the run stores it before anything parses it, and the run's parser is the stream's only one."""
-
-    pending_bytes = 0
-
-    def feed(self, data: bytes) -> _RawBytes:
-        return _RawBytes(bytes(data))
-
-    def flush(self, reason: str = "") -> _RawBytes:
-        return _RawBytes(b"")
-
-    @property
-    def stats(self) -> ParseStats:
-        return LineParser().stats
 
 
 # ------------------------------------------------------------------------------------------------ inbox
@@ -439,12 +392,10 @@ class LiveRun:
         self.attach(SERIAL, label)
         source = SerialSource(port, baudrate, reconnect_s=self.settings.serial_reconnect_s,
                               read_timeout_s=self.settings.serial_read_timeout_s)
-        source.parser = _Unparsed()  # type: ignore[assignment]  # bytes on disk before they are parsed
         stop = threading.Event()
 
-        def on_batch(batch: _RawBytes) -> None:
-            if batch.raw:
-                self.put(batch.raw)
+        def on_bytes(data: bytes) -> None:  # as read (bytes on disk before they are parsed)
+            self.put(data)
 
         def on_status(status: str) -> None:
             if status == CONNECTED:
@@ -458,7 +409,7 @@ class LiveRun:
 
         def target() -> None:
             try:
-                source.run(on_batch, stop, on_status)
+                source.run_raw(on_bytes, stop, on_status)
             except StreamClosed:
                 pass
             except Exception as exc:  # bad port settings, or storing failed
@@ -1021,5 +972,5 @@ async def iterate(sub: Subscription) -> AsyncIterator[dict]:
         sub.close()
 
 
-__all__ = ["DEVICE_MARKER", "HubSettings", "LiveHub", "LiveRun", "StreamClosed", "Subscription", "prior_of",
-           "stats_dict", "stream_batches"]
+__all__ = ["HubSettings", "LiveHub", "LiveRun", "StreamClosed", "Subscription", "prior_of",
+           "stats_dict"]

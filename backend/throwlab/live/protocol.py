@@ -616,6 +616,30 @@ def _canonical_spelling(sensor: str) -> str:
     return sensor
 
 
+#: What a live server appends to a stored stream where the device went away (a forwarding client said so, or a
+#: server-side serial port closed): a line cut off there reads as malformed, never as a sample, and whoever
+#: re-reads the file (:func:`stream_batches`) flushes the parser there, as the live parser was.
+DEVICE_MARKER = b"\n# throwlab: device disconnected\n"
+
+
+def stream_batches(parser: LineParser, data: bytes, chunk_bytes: int = 256 << 10) -> Iterator[ParsedBatch]:
+    """A stored raw stream, fed to ``parser`` as the live server fed it: in pieces of ``chunk_bytes``, and
+    ``parser.flush()`` before each :data:`DEVICE_MARKER` (whose bytes are then fed like any others).
+
+    Yields every batch (the flush batches too); joining their ``raw`` gives ``data`` back."""
+    pos = 0
+    while pos <= len(data):
+        at = data.find(DEVICE_MARKER, pos)
+        end = len(data) if at < 0 else at
+        for i in range(pos, end, chunk_bytes):
+            yield parser.feed(data[i:min(i + chunk_bytes, end)])
+        if at < 0:
+            return
+        yield parser.flush()
+        yield parser.feed(DEVICE_MARKER)
+        pos = at + len(DEVICE_MARKER)
+
+
 def format_lines(sensor: str, seq: np.ndarray | None, t_s: np.ndarray, gyr_dps: np.ndarray, acc_g: np.ndarray,
                  mag_ut: np.ndarray | None = None) -> bytes:
     """Protocol lines of N samples of one sensor (vectorised; for simulators and tests).

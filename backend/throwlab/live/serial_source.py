@@ -74,6 +74,27 @@ class SerialSource:
         Raises:
             ValueError: invalid port settings (e.g. a bad URL or baud rate); never for a missing device.
         """
+        def on_data(data: bytes) -> None:
+            batch = self.parser.feed(data)
+            if batch.raw or batch.malformed:
+                on_batch(batch)
+
+        def on_gone() -> None:
+            dropped = self.parser.flush(TRUNCATED_BY_DISCONNECT)
+            if dropped.raw or dropped.malformed:
+                on_batch(dropped)
+
+        self._loop(on_data, on_gone, stop, on_status)
+
+    def run_raw(self, on_bytes: Callable[[bytes], None], stop: threading.Event,
+                on_status: Callable[[str], None] | None = None) -> None:
+        """As :meth:`run`, but nothing is parsed: ``on_bytes`` gets every chunk as read (a partial line
+        too), so a caller can store the bytes before its own parser sees them; a disconnect is told only by
+        ``on_status`` (the caller decides what a cut-off line becomes). :attr:`parser` stays unused."""
+        self._loop(on_bytes, lambda: None, stop, on_status)
+
+    def _loop(self, on_data: Callable[[bytes], None], on_gone: Callable[[], None], stop: threading.Event,
+              on_status: Callable[[str], None] | None) -> None:
         status = on_status if on_status is not None else (lambda _s: None)
         outage_reported = False
         while not stop.is_set():
@@ -89,21 +110,19 @@ class SerialSource:
             outage_reported = False
             try:
                 status(CONNECTED)
-                reason = self._read_until_gone(port, on_batch, stop)
+                reason = self._read_until_gone(port, on_data, stop)
             finally:
                 port.close()
-            dropped = self.parser.flush(TRUNCATED_BY_DISCONNECT)
-            if dropped.raw or dropped.malformed:
-                on_batch(dropped)
+            on_gone()
             status(f"{DISCONNECTED}: {reason}")
             if not stop.is_set():
                 status(RECONNECTING)
                 outage_reported = True
                 stop.wait(self.reconnect_s)
 
-    def _read_until_gone(self, port: serial.SerialBase, on_batch: Callable[[ParsedBatch], None],
+    def _read_until_gone(self, port: serial.SerialBase, on_data: Callable[[bytes], None],
                          stop: threading.Event) -> str:
-        """Read and parse until ``stop`` (returns ``"stopped"``) or the device goes (returns why)."""
+        """Read until ``stop`` (returns ``"stopped"``) or the device goes (returns why)."""
         watch_path = "://" not in self.port
         while not stop.is_set():
             try:
@@ -114,9 +133,7 @@ class SerialSource:
                 if watch_path and not os.path.exists(self.port):
                     return f"the device path {self.port} has disappeared"
                 continue
-            batch = self.parser.feed(data)
-            if batch.raw or batch.malformed:
-                on_batch(batch)
+            on_data(data)
         return "stopped"
 
     @staticmethod

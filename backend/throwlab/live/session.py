@@ -40,7 +40,7 @@ from throwlab.motion.attitude import strapdown, triad
 from throwlab.motion.calibration import ImuCalibration, apply_calibration
 from throwlab.motion.errors import AnalysisError
 from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment, analyze_session, gyro_attitudes_at_stills
-from throwlab.motion.recording import ArmRecording, ImuRecording
+from throwlab.motion.recording import ArmRecording
 from throwlab.motion.results import ThrowResult
 from throwlab.motion.segmentation import SessionLayout, Window, session_layout
 

@@ -225,6 +225,9 @@ def reanalyze(w: Any, queue: Any, scope: Scope, session_id: int) -> Any:
     ones atomically when it finishes. Conflict if an analysis is already queued or running."""
     s = get_session(w, scope, session_id)
     scope.require_manage_athlete(w, s["athlete_id"])
+    if s["status"] == "live":
+        raise Conflict(f"session {session_id} is still being recorded live: end it first (POST "
+                       f"/api/v1/live/{session_id}/end); ending it queues its analysis")
     try:
         job_id = queue.enqueue(w, session_id, scope.user.id)
     except sqlite3.IntegrityError:

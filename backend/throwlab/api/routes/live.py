@@ -10,19 +10,17 @@ import logging
 import os
 import stat
 from typing import Any
-from urllib.parse import urlsplit
 
 from fastapi import APIRouter, Request, WebSocket, status
 from fastapi.responses import StreamingResponse
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
 from throwlab.live.hub import StreamClosed
-from throwlab.services import auth
 from throwlab.services import live as svc
-from throwlab.services.errors import Forbidden, Invalid, ServiceError, Unauthorized
+from throwlab.services.errors import Invalid, ServiceError
 from throwlab.services.scope import Scope, User
 
-from ..deps import SESSION_COOKIE, TOKEN_TOUCH_S, DbDep, ScopeDep, SettingsDep, _age_s, _bearer
+from ..deps import DbDep, ScopeDep, SettingsDep, websocket_user
 from ..schemas import JobPublic, LiveCreate, LiveEnded, LiveList, LiveSession, SerialPort, SerialStart, SessionPublic
 
 log = logging.getLogger("throwlab.live")
@@ -225,35 +223,6 @@ def _check_port(port: str, patterns: tuple[str, ...]) -> None:
 # --------------------------------------------------------------------------------------------- websocket
 
 
-def _ws_user(ws: WebSocket) -> User:
-    """The websocket's user, looked up as :func:`throwlab.api.deps.get_current_user` does (bearer token, else
-    the session cookie — with the Origin header in place of the CSRF token). Blocking: call in a thread."""
-    db = ws.app.state.db
-    token = _bearer(ws)  # type: ignore[arg-type]  # reads .headers only
-    if token is not None:
-        with db.read() as r:
-            found = auth.user_for_bearer(r, token)
-        if found is None:
-            raise Unauthorized("invalid, expired or revoked token")
-        user, token_id, last_used = found
-        if last_used is None or _age_s(last_used) > TOKEN_TOUCH_S:
-            with db.write() as w:
-                auth.touch_token(w, token_id)
-        return user
-    cookie = ws.cookies.get(SESSION_COOKIE)
-    if cookie:
-        with db.read() as r:
-            user = auth.user_for_session(r, cookie)
-        if user is None:
-            raise Unauthorized("your login has expired; log in again")
-        origin = ws.headers.get("origin")
-        if not origin or urlsplit(origin).netloc.lower() != (ws.headers.get("host") or "").lower():
-            raise Forbidden(f"a websocket using the login cookie must come from this server's own pages (Origin "
-                            f"{origin or 'missing'}); scripts use a bearer token")
-        return user
-    raise Unauthorized("log in first (POST /api/v1/auth/login), or send Authorization: Bearer <token>")
-
-
 async def _refuse(ws: WebSocket, exc: ServiceError) -> None:
     code = CLOSE_CODES.get(exc.status_code, 4400)
     try:
@@ -269,7 +238,7 @@ async def live_websocket(ws: WebSocket, session_id: int) -> None:
     hub = ws.app.state.live
     db = ws.app.state.db
     try:
-        user = await asyncio.to_thread(_ws_user, ws)
+        user = await asyncio.to_thread(websocket_user, ws)
         scope = Scope(user)
         await asyncio.to_thread(_read, db, svc.require_stream, scope, session_id)
     except ServiceError as exc:

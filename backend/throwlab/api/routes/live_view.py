@@ -10,18 +10,17 @@ Origin), 4404 (no such live session for this user) or 4410 (ended).
 
 from __future__ import annotations
 
-from urllib.parse import quote, urlsplit
+from urllib.parse import quote
 
 from fastapi import APIRouter, Request, WebSocket
 from fastapi.concurrency import run_in_threadpool
 from pydantic import BaseModel, Field
 
-from throwlab.services import auth
-from throwlab.services.errors import Forbidden, ServiceError, Unauthorized
-from throwlab.services.scope import Scope, User
+from throwlab.services.errors import ServiceError
+from throwlab.services.scope import Scope
 from throwlab.viewer import live_view as lv
 
-from ..deps import SESSION_COOKIE, DbDep, ScopeDep
+from ..deps import DbDep, ScopeDep, websocket_user
 
 router = APIRouter(prefix="/live", tags=["live"])
 
@@ -54,33 +53,13 @@ def live_view_link(session_id: int, request: Request, scope: ScopeDep, db: DbDep
                         websocket_path=_ws_path(session_id))
 
 
-def _websocket_user(websocket: WebSocket, db) -> User:
-    """The websocket's user, as ``deps.get_current_user`` finds it: a bearer token, else the session cookie —
-    whose ``Origin`` must name this server (a browser websocket carries no CSRF token). Blocking."""
-    scheme, _, token = websocket.headers.get("authorization", "").partition(" ")
-    with db.read() as r:
-        if scheme.lower() == "bearer" and token.strip():
-            found = auth.user_for_bearer(r, token.strip())
-            if found is None:
-                raise Unauthorized("invalid, expired or revoked token")
-            return found[0]
-        cookie = websocket.cookies.get(SESSION_COOKIE)
-        user = auth.user_for_session(r, cookie) if cookie else None
-    if user is None:
-        raise Unauthorized("your login has expired; log in again" if cookie else "log in first")
-    origin = websocket.headers.get("origin")
-    if not origin or urlsplit(origin).netloc.lower() != (websocket.headers.get("host") or "").lower():
-        raise Forbidden("the live view opens from this server's own pages only")
-    return user
-
-
 @router.websocket("/{session_id}/viser")
 async def live_view_socket(websocket: WebSocket, session_id: int) -> None:
     """The live 3-D view's websocket: frames relayed to and from the session's viser server."""
     app = websocket.app
     manager = views(app)
     try:
-        user = await run_in_threadpool(_websocket_user, websocket, app.state.db)
+        user = await run_in_threadpool(websocket_user, websocket)
         row = await run_in_threadpool(lv.check_viewable, app.state.db, Scope(user), session_id)
         view = await manager.acquire(session_id, app.state.live.describe(row))
     except ServiceError as e:
