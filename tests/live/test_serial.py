@@ -355,3 +355,25 @@ def test_device_path_disappearing_counts_as_unplugged(tmp_path):
         os.close(port.slave)
     assert rx.statuses == ["connected", f"disconnected: the device path {link} has disappeared", "reconnecting",
                            "connected", "disconnected: stopped"]
+
+
+def test_bytes_read_just_before_the_device_goes_are_delivered():
+    """The read gathers a few ms of data; a device unplugged in that pause must not take the bytes already read
+    with it (they reach the parser; the next read reports the disconnect)."""
+    import serial
+
+    class Port:  # a port whose device disappears after the first read
+        def __init__(self) -> None:
+            self.reads = 0
+
+        @property
+        def in_waiting(self) -> int:
+            if self.reads:
+                raise serial.SerialException("device reports readiness to read but returned no data")
+            return 5
+
+        def read(self, n: int) -> bytes:
+            self.reads += 1
+            return b"UA,1,"[:n]
+
+    assert SerialSource._read_available(Port()) == b"UA,1,"

@@ -147,7 +147,10 @@ class SerialSource:
         data = port.read(min(waiting, _MAX_READ_BYTES) if waiting else 1)
         if data and len(data) < _GATHER_BYTES:
             time.sleep(_GATHER_S)
-            more = port.in_waiting
-            if more:
-                data += port.read(min(more, _MAX_READ_BYTES))
+            try:
+                more = port.in_waiting
+                if more:
+                    data += port.read(min(more, _MAX_READ_BYTES))
+            except (serial.SerialException, OSError):
+                pass  # the device went while gathering: deliver what was read; the next read reports it
         return data
