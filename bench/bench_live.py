@@ -18,7 +18,8 @@ websocket client (``/api/v1/live/{id}``, bearer token) sending the protocol byte
     the server process with the stream's worker, and ``--poll-ms 0`` leaves them out). Median and worst over
     the throws. Baseline: the in-process ``feed`` call of the chunk that completes the throw with the
     server's settings (the analysis alone). Also printed: how much later an in-process run with the
-    server's settings (a check every ``LiveSettings.check_every_s`` = 0.25 s of data) reports each throw,
+    server's settings (``LiveSettings()``: a look every ``check_every_s`` of data until the after-still
+    shows, then a check at the exact data time it is long enough) reports each throw,
     and the websocket latency from that chunk (the server's worker merges queued frames when it falls
     behind, so its checks need not fall on the in-process run's chunks: it can be negative).
 (b) **Ingest rate**, target ≥ 20 × real time. A multi-minute session is sent as fast as the server takes
@@ -362,7 +363,10 @@ def main() -> None:
               f"{len(completes)} throws)  target ≤ {TARGET_LATENCY_S * 1000:.0f} ms "
               f"{'OK' if worst <= TARGET_LATENCY_S else 'OVER'}   median ÷ in-process feed {med / base:.1f}")
     if same:
-        print("    server settings: with a check every LiveSettings.check_every_s = 0.25 s of data, the in-process run")
+        from throwlab.live.session import LiveSettings
+
+        print(f"    server settings (LiveSettings(): a look every {LiveSettings().check_every_s:g} s of data, then a check "
+              f"exactly when the after-still is long enough): the in-process run")
         print(f"    reports each throw '+ms' later; from that chunk the websocket shows it median "
               f"{statistics.median(same) * 1000:.1f} ms, worst {max(same) * 1000:.1f} ms")
         print("    (it can be negative: the server's checks need not fall on the in-process run's chunks)")
