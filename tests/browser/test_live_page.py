@@ -8,11 +8,9 @@ from __future__ import annotations
 
 import io
 import json
-import os
 import re
 import threading
 import time
-from pathlib import Path
 
 import httpx
 import numpy as np
@@ -20,7 +18,6 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
-from tests.browser.test_dashboard import ARGS, CHROMIUM
 from tests.server.conftest import ADMIN_EMAIL, ADMIN_PASSWORD, API, PASSWORD, Api, ServerProcess, make_users
 from tests.viewer.viser_wire import ViserWatcher
 from throwlab.live.protocol import recording_to_lines
@@ -44,23 +41,6 @@ def people(server):
     a = admin.ok("POST", "/teams", 201, json={"name": "Bullpen A"})["id"]
     b = admin.ok("POST", "/teams", 201, json={"name": "Bullpen B"})["id"]
     return {"A": make_users(admin, a, "a"), "B": make_users(admin, b, "b")}
-
-
-@pytest.fixture(scope="module")
-def shots(tmp_path_factory) -> Path:
-    out = Path(os.environ.get("THROWLAB_SCREENSHOTS") or tmp_path_factory.mktemp("live_screens"))
-    out.mkdir(parents=True, exist_ok=True)
-    return out
-
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
 
 
 @pytest.fixture(scope="module")
