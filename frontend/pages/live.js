@@ -120,8 +120,16 @@ export async function render(main, [id], ctx) {
     }
     drawEnd();
   };
-  const drawEnd = (confirming = false) => {
+  // the end box is redrawn only when what it shows changes: a status update (twice a second) must not
+  // wipe the confirmation a coach is about to click
+  let endShown = null;
+  let endConfirming = false;
+  const drawEnd = (confirming = endConfirming) => {
     const box = $("#endbox");
+    endConfirming = confirming;
+    const shown = state.state === "ended" ? "ended" : confirming ? "ask" : "idle";
+    if (shown === endShown) return;
+    endShown = shown;
     if (state.state === "ended") {
       box.innerHTML = `<p>This session has ended. <a href="#/sessions/${session.id}">Follow its analysis on the session page</a>.</p>`;
       return;
