@@ -51,3 +51,49 @@ def test_a_later_session_of_the_setup_reuses_its_alignment(server, admin):
         assert abs(a["peak_elbow_varus_torque_nm"] - b["peak_elbow_varus_torque_nm"]) <= 0.02 * a["peak_elbow_varus_torque_nm"]
     detail = coach.ok("GET", f"/sessions/{second.json()['session']['id']}")
     assert detail["analysis"]["alignment_source"] == "reused"
+
+
+def test_the_setups_sensor_calibrations_are_applied_to_an_upload(server, admin):
+    """Raw (uncalibrated) sensor files uploaded for a setup whose sensors have calibrations are analysed
+    calibrated — the same throws as the bundle carrying those calibrations in its calibration.json; a
+    bundle's own calibration.json wins over the setup's."""
+    import json
+
+    from throwlab.cli import uncalibrated
+
+    team = admin.ok("POST", "/teams", 201, json={"name": "calibrated team"})
+    ids = make_users(admin, team["id"], "cal")
+    coach = Api(server, "cal-coach@test", "player-password-1")
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=2, seed=61))
+    raw, cal_text = uncalibrated(sim.recording, 5)
+    cals = json.loads(cal_text)
+    sensors = {imu: coach.ok("POST", "/sensors", 201, json={"team_id": team["id"], "serial": f"SN-{imu}"})["id"]
+               for imu in ("upper_arm", "forearm")}
+    for imu, sensor_id in sensors.items():
+        coach.ok("POST", f"/sensors/{sensor_id}/calibrations", 201, json=cals[imu])
+    today = datetime.now(timezone.utc).date().isoformat()
+    setup = coach.ok("POST", "/setups", 201, json={"athlete_id": ids["athlete"], "date": today,
+                                                   "upper_arm_sensor_id": sensors["upper_arm"],
+                                                   "forearm_sensor_id": sensors["forearm"]})
+
+    def throws_of(files: dict[str, bytes], **form) -> list[dict]:
+        up = coach.upload_zip(ids["athlete"], zip_bytes(files), **form)
+        assert up.status_code == 202, up.text
+        assert coach.wait_job(up.json()["job"]["id"])["status"] == "done"
+        items = coach.ok("GET", "/throws", params={"session_id": up.json()["session"]["id"]})["items"]
+        return sorted(items, key=lambda t: t["index"])
+
+    raw_files = _files(raw, sim.athlete)
+    with_setup = throws_of(raw_files, setup_id=setup["id"])
+    own_file = throws_of({**raw_files, "calibration.json": cal_text.encode(), "notes.txt": b"own calibration"})
+    uncal = throws_of({**raw_files, "notes.txt": b"no calibration"})
+    # the bundle's own calibration wins: a wrong one in the setup is not applied on top of it
+    coach.ok("POST", f"/sensors/{sensors['forearm']}/calibrations", 201, json=cals["upper_arm"])
+    both = throws_of({**raw_files, "calibration.json": cal_text.encode(), "notes.txt": b"both"}, setup_id=setup["id"])
+    assert len(with_setup) == len(own_file) == len(both) == 2
+    for a, b in zip(both, own_file):
+        assert a["peak_elbow_extension_dps"] == b["peak_elbow_extension_dps"]
+    key = "peak_elbow_extension_dps"
+    for a, b in zip(with_setup, own_file):
+        assert abs(a[key] - b[key]) <= 1e-6 * abs(b[key]) and a["quality"] == b["quality"]
+    assert any(abs(a[key] - b[key]) > 0.01 * abs(b[key]) for a, b in zip(uncal, own_file))  # it matters

@@ -45,7 +45,7 @@ log = logging.getLogger("throwlab.jobs")
 MAX_HINTS = 4
 
 StoreResults = Callable[[Any, Job, worker.AnalysisOutput], None]
-LoadInputs = Callable[[Job], tuple[dict[str, str], dict | None, dict | None]]  # files, body, setup alignment
+LoadInputs = Callable[[Job], worker.AnalysisInputs]
 
 
 class JobRunner:
@@ -217,10 +217,11 @@ class JobRunner:
 
         loop = asyncio.get_running_loop()
         try:
-            files, athlete_json, prior = await asyncio.to_thread(self.load_inputs, job)
+            inputs = await asyncio.to_thread(self.load_inputs, job)
             parsed = self._take_hint(job.session_id) if job.attempts == 1 else None
-            out = await loop.run_in_executor(self._pool, functools.partial(worker.run_analysis, prior_alignment=prior),
-                                             job.id, files, athlete_json, parsed)
+            out = await loop.run_in_executor(self._pool, functools.partial(
+                worker.run_analysis, prior_alignment=inputs.setup_alignment,
+                setup_calibration=inputs.setup_calibration), job.id, inputs.files, inputs.athlete_json, parsed)
             done = await asyncio.to_thread(self.queue.finish, job.id, self.owner,
                                            lambda tx: self.store_results(tx, job, out))
             if not done:

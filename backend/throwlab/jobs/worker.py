@@ -88,6 +88,7 @@ class ParsedBundle:
     athlete: Any
     ball_mass_kg: float
     has_session_json: bool
+    calibrated: tuple[str, ...] = ()   # the IMUs the bundle's own calibration.json calibrated
 
 
 @dataclass(frozen=True)
@@ -163,10 +164,24 @@ def check_upload(zip_bytes: bytes | None, files: dict[str, bytes] | None, source
     return UploadCheck(
         files=tuple(stored), digest=digest, warnings=bundle.warnings,
         athlete_json=athlete_to_json(bundle.athlete) if has_json else None,
-        parsed=ParsedBundle(bundle.recording, bundle.athlete, bundle.ball_mass_kg, has_json))
+        parsed=ParsedBundle(bundle.recording, bundle.athlete, bundle.ball_mass_kg, has_json, bundle.calibrated))
 
 
 # ----------------------------------------------------------------------------------------------- analysis
+
+
+@dataclass(frozen=True)
+class AnalysisInputs:
+    """What the server gives a job besides the raw files: ``files`` (name → sha256), the athlete record's body
+    parameters (session.json's ``"athlete"`` format; used when the bundle has no session.json), the sensor
+    setup's alignment (the output contract's ``alignment`` object; used only when the recording has no
+    alignment trial of its own) and its sensors' calibrations (a ``calibration.json`` object; applied to the
+    IMUs the bundle's own ``calibration.json`` does not calibrate)."""
+
+    files: dict[str, str]
+    athlete_json: dict | None = None
+    setup_alignment: dict | None = None
+    setup_calibration: dict | None = None
 
 
 @dataclass(frozen=True)
@@ -197,12 +212,12 @@ def _load(files: dict[str, str], raw_config: RawStoreConfig | None):
         root.mkdir()
         _write_tree(root, {name: raw.get(sha) for name, sha in files.items()})
         b = load_bundle(root)
-    return ParsedBundle(b.recording, b.athlete, b.ball_mass_kg, SESSION_FILE in b.raw_files)
+    return ParsedBundle(b.recording, b.athlete, b.ball_mass_kg, SESSION_FILE in b.raw_files, b.calibrated)
 
 
 def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict | None,
                  parsed: ParsedBundle | None = None, raw_config: RawStoreConfig | None = None,
-                 prior_alignment: dict | None = None) -> AnalysisOutput:
+                 prior_alignment: dict | None = None, setup_calibration: dict | None = None) -> AnalysisOutput:
     """Analyse one session from its raw files (or from ``parsed``, the upload check's bundle).
 
     Args:
@@ -213,6 +228,8 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
         parsed: the bundle as parsed by :func:`check_upload`, if the server still has it.
         prior_alignment: the sensor setup's alignment (the output contract's ``alignment`` object of an earlier
             session), reused only when this recording has no alignment trial of its own.
+        setup_calibration: the setup's sensor calibrations (a ``calibration.json`` object), applied to each IMU
+            the bundle's own ``calibration.json`` did not calibrate (the bundle's always wins).
 
     Raises:
         InputError: the stored files no longer load (e.g. a newer reader is stricter).
@@ -231,6 +248,18 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
     if not bundle.has_session_json and athlete_json is not None:
         athlete, _ = athlete_from_json(athlete_json, file="athlete record")
     settings = replace(AnalysisSettings(), ball_mass_kg=bundle.ball_mass_kg)
+    recording = bundle.recording
+    if setup_calibration:
+        from throwlab.formats.calibration_json import parse_bundle_calibration
+        from throwlab.motion.calibration import apply_calibration
+        from throwlab.motion.recording import ArmRecording
+
+        cals = parse_bundle_calibration(json.dumps(setup_calibration).encode(), "the sensor setup's calibrations")
+        imus = {name: getattr(recording, name) for name in ("upper_arm", "forearm")}
+        for name, cal in cals.items():
+            if name not in bundle.calibrated:
+                imus[name] = apply_calibration(imus[name], cal)
+        recording = ArmRecording(**imus)
 
     def progress(stage: str, fraction: float) -> None:
         _report(job_id, stage, 0.05 + 0.85 * fraction)
@@ -239,7 +268,7 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
     if prior_alignment and all(prior_alignment.get(k, {}).get("R_seg_imu") for k in ("upper_arm", "forearm")):
         prior = PriorAlignment({k: v["R_seg_imu"] for k, v in prior_alignment.items()},
                                {k: v.get("magnetic_reference_g_ut") for k, v in prior_alignment.items()})
-    result = analyze_session(bundle.recording, athlete, settings, progress=progress, prior=prior)
+    result = analyze_session(recording, athlete, settings, progress=progress, prior=prior)
     _report(job_id, "storing the results", 0.92)
     doc = session_to_dict(result)
     throws = tuple(

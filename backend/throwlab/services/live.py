@@ -33,6 +33,7 @@ from throwlab.store.db import to_utc_iso, utc_now_iso
 from .errors import Forbidden, Invalid, NotFound, ServiceError
 from .flags import apply_rules
 from .results import THROW_COLUMNS
+from .sensors import setup_calibration
 from .scope import Scope
 from .throws import THROW_SELECT
 
@@ -176,18 +177,11 @@ def run_inputs(db: Any, session_id: int) -> RunInputs:
     if row is None:
         raise NotFound(f"live session {session_id} not found")
     idx = frozenset(r[0] for r in db.execute("SELECT idx FROM throws WHERE session_id = ?", (session_id,)))
-    calibration = {}
-    for imu in ("upper_arm", "forearm"):
-        sensor_id = row[f"{imu}_sensor_id"]
-        if sensor_id is not None:
-            cal = db.execute("SELECT calibration_json FROM sensor_calibrations WHERE sensor_id = ? ORDER BY id DESC "
-                             "LIMIT 1", (sensor_id,)).fetchone()
-            if cal is not None:
-                calibration[imu] = json.loads(cal["calibration_json"])
+    calibration = setup_calibration(db, row["upper_arm_sensor_id"], row["forearm_sensor_id"])
     return RunInputs(session_id=row["id"], athlete_id=row["athlete_id"], path=row["path"],
                      ball_mass_kg=float(row["ball_mass_kg"]), athlete_json=json.loads(row["body_json"]),
                      setup_alignment=json.loads(row["alignment_json"]) if row["alignment_json"] else None,
-                     calibration=calibration or None, stored_idx=idx, ended=row["ended_at"] is not None)
+                     calibration=calibration, stored_idx=idx, ended=row["ended_at"] is not None)
 
 
 # ---------------------------------------------------------------------------------------------- writing

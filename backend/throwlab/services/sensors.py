@@ -126,3 +126,17 @@ def list_setups(db: Any, scope: Scope, limit: int, offset: int, athlete_id: int 
     rows = db.execute(f"SELECT s.* FROM sensor_setups s WHERE {where} ORDER BY s.date DESC, s.id DESC "
                       f"LIMIT ? OFFSET ?", (*params, limit, offset)).fetchall()
     return rows, total
+
+
+def setup_calibration(db: Any, upper_arm_sensor_id: int | None, forearm_sensor_id: int | None) -> dict | None:
+    """The newest calibration of each of a setup's sensors that has one, as a bundle's ``calibration.json``
+    object (``{"upper_arm": {...}, "forearm": {...}}``), or None when neither has one."""
+    out = {}
+    for imu, sensor_id in (("upper_arm", upper_arm_sensor_id), ("forearm", forearm_sensor_id)):
+        if sensor_id is None:
+            continue
+        row = db.execute("SELECT calibration_json FROM sensor_calibrations WHERE sensor_id = ? ORDER BY id DESC "
+                         "LIMIT 1", (sensor_id,)).fetchone()
+        if row is not None:
+            out[imu] = json.loads(row["calibration_json"])
+    return out or None

@@ -13,10 +13,12 @@ from pathlib import PurePosixPath
 from typing import Any
 
 from throwlab.formats.errors import InputError
+from throwlab.jobs.worker import AnalysisInputs
 from throwlab.store.db import Database, to_utc_iso, utc_now_iso
 
 from .errors import Conflict, Invalid, NotFound, Unavailable, UnsupportedFile
 from .scope import Scope
+from .sensors import setup_calibration
 
 #: File types accepted as separate bundle files (the sensor CSVs, session.json / calibration.json, notes).
 BUNDLE_FILE_SUFFIXES = (".csv", ".json", ".txt")
@@ -84,18 +86,20 @@ def session_file(db: Any, raw: Any, scope: Scope, session_id: int, name: str) ->
     return raw.get(row["sha256"])
 
 
-def analysis_inputs(db: Database, session_id: int) -> tuple[dict[str, str], dict | None, dict | None]:
-    """What a job needs to analyse a session: its files (name → sha256), the athlete's body parameters, and
-    the alignment of its sensor setup (from the setup's first analysed session; used only if this recording
-    has no alignment trial of its own)."""
+def analysis_inputs(db: Database, session_id: int) -> AnalysisInputs:
+    """What a job needs to analyse a session: its files, the athlete's body parameters, and its sensor setup's
+    alignment and sensor calibrations (see :class:`~throwlab.jobs.worker.AnalysisInputs`)."""
     with db.read() as r:
         files = {row["name"]: row["sha256"] for row in
                  r.execute("SELECT name, sha256 FROM session_files WHERE session_id = ?", (session_id,))}
-        a = r.execute("SELECT a.body_json, st.alignment_json FROM sessions s JOIN athletes a ON a.id = s.athlete_id "
+        a = r.execute("SELECT a.body_json, st.alignment_json, st.upper_arm_sensor_id, st.forearm_sensor_id "
+                      "FROM sessions s JOIN athletes a ON a.id = s.athlete_id "
                       "LEFT JOIN sensor_setups st ON st.id = s.setup_id WHERE s.id = ?", (session_id,)).fetchone()
-    if a is None:
-        return files, None, None
-    return files, json.loads(a["body_json"]), (json.loads(a["alignment_json"]) if a["alignment_json"] else None)
+        if a is None:
+            return AnalysisInputs(files)
+        calibration = setup_calibration(r, a["upper_arm_sensor_id"], a["forearm_sensor_id"])
+    return AnalysisInputs(files, json.loads(a["body_json"]),
+                          json.loads(a["alignment_json"]) if a["alignment_json"] else None, calibration)
 
 
 # ------------------------------------------------------------------------------------------------- upload
