@@ -16,6 +16,9 @@ variable                        meaning (default)
 ``THROWLAB_JOB_MAX_ATTEMPTS``   interrupted runs before a job is failed for good (3)
 ``THROWLAB_SESSION_HOURS``      browser login lifetime (336 = 14 days)
 ``THROWLAB_COOKIE_SECURE``      mark cookies ``Secure`` (false; set it behind HTTPS)
+``THROWLAB_LOGIN_MAX_FAILURES`` failed logins per account within the window before further attempts get 429
+                                (10; five times as many per client address)
+``THROWLAB_LOGIN_WINDOW_S``     that window, s (900)
 ``THROWLAB_ADMIN_EMAIL``        the first admin, created when the database has no users (``admin@localhost``)
 ``THROWLAB_ADMIN_PASSWORD``     their password; when unset, one is generated and printed once at that start
 ``THROWLAB_FRONTEND_DIR``       static dashboard served at ``/`` (the repository's ``frontend/`` if it has an
@@ -63,6 +66,8 @@ class ServerSettings(BaseSettings):
     job_max_attempts: int = Field(3, ge=1)
     session_hours: float = Field(24.0 * 14, gt=0)
     cookie_secure: bool = False
+    login_max_failures: int = Field(10, ge=1)
+    login_window_s: float = Field(900.0, gt=0)
     admin_email: str = "admin@localhost"
     admin_password: SecretStr | None = None
     frontend_dir: Path | None = None

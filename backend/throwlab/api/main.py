@@ -32,6 +32,7 @@ from throwlab.jobs.runner import JobRunner
 from throwlab.live.hub import HubSettings, LiveHub
 from throwlab.services import users as users_svc
 from throwlab.services.errors import ServiceError
+from throwlab.services.login_throttle import LoginThrottle
 from throwlab.services.results import store_job_results
 from throwlab.services.sessions import analysis_inputs
 from throwlab.settings import ServerSettings
@@ -95,6 +96,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                                stage_delay_s=s.test_worker_stage_delay_s)
             app.state.settings, app.state.db, app.state.raw = s, db, raw
             app.state.queue, app.state.runner = queue, runner
+            app.state.login_throttle = LoginThrottle(s.login_max_failures, s.login_window_s)
             hub = LiveHub(db, raw, runner, s.data_path, s.live_path,
                           HubSettings(max_pending_bytes=int(s.live_buffer_mb * 1024 * 1024)))
             app.state.live = hub
@@ -126,7 +128,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     @app.exception_handler(ServiceError)
     async def service_error(request: Request, exc: ServiceError) -> JSONResponse:
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else None
+        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else getattr(exc, "headers", None)
         return JSONResponse({"detail": exc.detail, **exc.extra}, status_code=exc.status_code, headers=headers)
 
     for module in (auth, users, teams, athletes, sensors, sessions, jobs, throws, flags, dashboard):

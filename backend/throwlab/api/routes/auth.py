@@ -5,6 +5,7 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response, status
 
 from throwlab.services import auth as svc
+from throwlab.services.errors import Unauthorized
 
 from ..deps import CSRF_COOKIE, SESSION_COOKIE, CurrentUser, DbDep, PageDep, SettingsDep
 from ..schemas import LoginRequest, LoginResponse, Page, TokenCreate, TokenCreated, TokenPublic, UserPublic
@@ -12,11 +13,22 @@ from ..schemas import LoginRequest, LoginResponse, Page, TokenCreate, TokenCreat
 router = APIRouter(prefix="/auth", tags=["auth"])
 
 
-@router.post("/login", response_model=LoginResponse)
-def login(body: LoginRequest, response: Response, db: DbDep, settings: SettingsDep) -> LoginResponse:
-    """Check email and password; set the session cookie (HttpOnly) and the CSRF cookie, return the CSRF token."""
-    with db.read() as r:
-        row = svc.authenticate(r, body.email, body.password)
+@router.post("/login", response_model=LoginResponse, responses={
+    429: {"description": "too many failed logins for the account or the client address (`Retry-After`)"}})
+def login(body: LoginRequest, request: Request, response: Response, db: DbDep,
+          settings: SettingsDep) -> LoginResponse:
+    """Check email and password; set the session cookie (HttpOnly) and the CSRF cookie, return the CSRF token.
+    After ``THROWLAB_LOGIN_MAX_FAILURES`` failures within ``THROWLAB_LOGIN_WINDOW_S`` attempts answer 429."""
+    throttle = request.app.state.login_throttle
+    client = request.client.host if request.client else None
+    throttle.check(body.email, client)
+    try:
+        with db.read() as r:
+            row = svc.authenticate(r, body.email, body.password)
+    except Unauthorized:
+        throttle.failed(body.email, client)
+        raise
+    throttle.succeeded(body.email)
     with db.write() as w:
         token = svc.create_login(w, row, body.password, settings.session_hours)
     csrf = svc.csrf_token(settings.secret_key.get_secret_value(), token)
