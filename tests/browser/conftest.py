@@ -29,3 +29,14 @@ def browser():
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         yield b
         b.close()
+
+
+def login(browser, server, email: str, password: str, height: int = 900):
+    """A new page logged in through the dashboard's login form."""
+    page = browser.new_page(viewport={"width": 1280, "height": height})
+    page.goto(f"{server.url}/#/login")
+    page.fill("#email", email)
+    page.fill("#password", password)
+    page.click("button[type=submit]")
+    page.wait_for_selector("header.top:not([hidden])")
+    return page

@@ -9,6 +9,7 @@ import httpx
 import numpy as np
 import pytest
 
+from tests.browser.conftest import login as log_in
 from tests.server.conftest import ServerProcess
 
 PASSWORD = "demo-password-1"
@@ -28,13 +29,7 @@ def server(tmp_path_factory):
 
 
 def login(browser, server, email):
-    page = browser.new_page(viewport={"width": 1280, "height": 900})
-    page.goto(f"{server.url}/#/login")
-    page.fill("#email", email)
-    page.fill("#password", PASSWORD)
-    page.click("button[type=submit]")
-    page.wait_for_selector("header.top:not([hidden])")
-    return page
+    return log_in(browser, server, email, PASSWORD, height=900)
 
 
 def test_coach_sees_roster_athlete_trends_session_and_throw(browser, server, shots):

@@ -18,6 +18,7 @@ import pytest
 from websockets.exceptions import ConnectionClosed
 from websockets.sync.client import connect
 
+from tests.browser.conftest import login as log_in
 from tests.server.conftest import ADMIN_EMAIL, ADMIN_PASSWORD, API, PASSWORD, Api, ServerProcess, make_users
 from tests.viewer.viser_wire import ViserWatcher
 from throwlab.live.protocol import recording_to_lines
@@ -51,13 +52,7 @@ def device_lines() -> list[bytes]:
 
 
 def login(browser, server, email):
-    page = browser.new_page(viewport={"width": 1280, "height": 1000})
-    page.goto(f"{server.url}/#/login")
-    page.fill("#email", email)
-    page.fill("#password", PASSWORD)
-    page.click("button[type=submit]")
-    page.wait_for_selector("header.top:not([hidden])")
-    return page
+    return log_in(browser, server, email, PASSWORD, height=1000)
 
 
 def _cookie(page) -> str:

@@ -121,6 +121,15 @@ def refusal(server: ServerProcess, session_id: int, headers: dict | None = None)
     raise AssertionError("the server did not close the websocket")
 
 
+def uploaded_throws(api: Api, athlete_id: int, bundle: bytes) -> list[dict]:
+    """The throws of ``bundle`` (zip bytes) uploaded for the athlete and analysed: the reference a live
+    session of the same samples must match."""
+    up = api.upload_zip(athlete_id, bundle)
+    assert up.status_code == 202, up.text
+    wait_job_done(api, up.json()["job"]["id"])
+    return live_throws(api, up.json()["session"]["id"])
+
+
 def live_throws(api: Api, session_id: int) -> list[dict]:
     items = api.ok("GET", "/throws", params={"session_id": session_id, "sort": "recorded_at", "limit": 500})["items"]
     return sorted(items, key=lambda t: t["index"])

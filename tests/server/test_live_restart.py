@@ -11,7 +11,7 @@ from websockets.exceptions import ConnectionClosed
 
 from .conftest import ADMIN_EMAIL, ADMIN_PASSWORD, Api, ServerProcess, wait_for, zip_bytes
 from .live_support import (LiveClient, assert_same_throws, live_throws, make_athlete, sim_session, sse_events,
-                           stream_of, wait_job_done)
+                           stream_of, uploaded_throws, wait_job_done)
 
 FS_HZ = 250.0
 
@@ -23,10 +23,7 @@ def test_killed_mid_stream_then_resumed_and_ended(tmp_path, bundles):
         team = admin.ok("POST", "/teams", 201, json={"name": "night shift"})
         sim = sim_session(FS_HZ, 2, seed=61)
         athlete = make_athlete(admin, team["id"], "resumer", sim)
-        up = admin.upload_zip(athlete["id"], zip_bytes(bundles(FS_HZ, 2, 61)))
-        assert up.status_code == 202, up.text
-        wait_job_done(admin, up.json()["job"]["id"])
-        ref = live_throws(admin, up.json()["session"]["id"])
+        ref = uploaded_throws(admin, athlete["id"], zip_bytes(bundles(FS_HZ, 2, 61)))
         assert len(ref) == 2
         sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
         data = stream_of(sim)

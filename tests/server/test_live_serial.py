@@ -19,7 +19,8 @@ from throwlab.live.protocol import DEVICE_MARKER
 from throwlab.live.protocol import recording_to_lines
 
 from .conftest import ADMIN_EMAIL, ADMIN_PASSWORD, Api, ServerProcess, wait_for, zip_bytes
-from .live_support import assert_same_throws, live_throws, make_athlete, sim_session, wait_job_done
+from .live_support import (assert_same_throws, live_throws, make_athlete, sim_session, uploaded_throws,
+                           wait_job_done)
 
 FS_HZ = 250.0
 UNPLUG_AT_S = 15.0  # in the still between the alignment trial and the throw (device time)
@@ -75,10 +76,7 @@ def test_serial_port_at_real_rate_with_unplug_and_replug(srv, ports, bundles):
     team = admin.ok("POST", "/teams", 201, json={"name": "bullpen"})
     sim = sim_session(FS_HZ, 1, seed=51)
     athlete = make_athlete(admin, team["id"], "on the wire", sim)
-    up = admin.upload_zip(athlete["id"], zip_bytes(bundles(FS_HZ, 1, 51)))
-    assert up.status_code == 202, up.text
-    wait_job_done(admin, up.json()["job"]["id"])
-    ref = live_throws(admin, up.json()["session"]["id"])
+    ref = uploaded_throws(admin, athlete["id"], zip_bytes(bundles(FS_HZ, 1, 51)))
     assert len(ref) == 1
 
     sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]

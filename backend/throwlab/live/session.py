@@ -35,14 +35,16 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from throwlab.formats.results_json import session_to_dict
 from throwlab.motion.anthropometry import Athlete
 from throwlab.motion.attitude import strapdown, triad
 from throwlab.motion.calibration import ImuCalibration, apply_calibration
 from throwlab.motion.errors import AnalysisError
-from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment, analyze_session, gyro_attitudes_at_stills
+from throwlab.motion.pipeline import (AnalysisSettings, PriorAlignment, analyze_session, gyro_attitudes_at_stills,
+                                     still_mean)
 from throwlab.motion.recording import ArmRecording
 from throwlab.motion.results import ThrowResult
-from throwlab.motion.segmentation import SessionLayout, Window, session_layout
+from throwlab.motion.segmentation import SessionLayout, session_layout
 
 from .assemble import StreamAssembler
 from .protocol import ParsedBatch, SensorSamples
@@ -103,11 +105,6 @@ def _calibrated(s: SensorSamples, cal: ImuCalibration) -> SensorSamples:
         return s
     r = apply_calibration(s.to_recording(), cal)
     return replace(s, gyr_rps=r.gyr_rps, acc_mps2=r.acc_mps2, mag_ut=r.mag_ut)
-
-
-def _still_mean(x: np.ndarray, w: Window, trim: int) -> np.ndarray:
-    t = min(trim, w.n // 4)
-    return x[w.i0 + t:w.i1 - t].mean(axis=0)
 
 
 class LiveAnalyzer:
@@ -222,8 +219,6 @@ class LiveAnalyzer:
             # in the neutral posture R_g_seg = I: R_g_imu = R_seg_imu; then propagated to the still after the reps
             self._R_start = {n: gyro_attitudes_at_stills(imu, stills, R_seg[n], trim)[-1]
                              for n, imu in zip(IMUS, (part.upper_arm, part.forearm))}
-            from throwlab.formats.results_json import session_to_dict
-
             doc = session_to_dict(res)["alignment"]
             self._tail0 = back.i0
         elif self.prior is not None and self._armed:  # no trial of its own: the day's setup
@@ -237,8 +232,8 @@ class LiveAnalyzer:
                 return
             self._R_start = {}
             for n, imu in zip(IMUS, (rec.upper_arm, rec.forearm)):
-                up = _still_mean(imu.acc_mps2, first, trim)
-                self._R_start[n] = triad(up, _still_mean(imu.mag_ut, first, trim), UP, mags[n])
+                up = still_mean(imu.acc_mps2, first, trim)
+                self._R_start[n] = triad(up, still_mean(imu.mag_ut, first, trim), UP, mags[n])
             doc = {n: {"R_seg_imu": R_seg[n].tolist(), "magnetic_reference_g_ut": mags[n].tolist(),
                        "source": "reused"} for n in IMUS}
             self._tail0 = first.i0

@@ -68,14 +68,16 @@ def _interior(w: Window, trim: int) -> slice:
     return slice(w.i0 + t, w.i1 - t)
 
 
-def _mean(x: np.ndarray, w: Window, trim: int) -> np.ndarray:
+def still_mean(x: np.ndarray, w: Window, trim: int) -> np.ndarray:
+    """(…,) mean of (N, …) ``x`` over still window ``w`` without ``trim`` samples at each end (at most a
+    quarter of the window): the detection's edges blur."""
     return x[_interior(w, trim)].mean(axis=0)
 
 
 def _bias_series(imu: ImuRecording, a: Window, b: Window, i0: int, i1: int, trim: int) -> np.ndarray:
     """(i1−i0, 3) gyro bias, linear in time between the means of still windows a and b."""
-    ba, bb = _mean(imu.gyr_rps, a, trim), _mean(imu.gyr_rps, b, trim)
-    ta, tb = _mean(imu.t_s, a, trim), _mean(imu.t_s, b, trim)
+    ba, bb = still_mean(imu.gyr_rps, a, trim), still_mean(imu.gyr_rps, b, trim)
+    ta, tb = still_mean(imu.t_s, a, trim), still_mean(imu.t_s, b, trim)
     frac = np.clip((imu.t_s[i0:i1] - ta) / max(tb - ta, 1e-9), 0.0, 1.0)[:, None]
     return ba + frac * (bb - ba)
 
@@ -95,7 +97,7 @@ def gyro_attitudes_at_stills(imu: ImuRecording, stills: tuple[Window, ...], R_fi
         i0, i1 = a.i1 - 1, b.i0 + 1
         gyr = imu.gyr_rps[i0:i1] - _bias_series(imu, a, b, i0, i1, trim)
         R_pred = strapdown(imu.t_s[i0:i1], gyr, out[-1])[-1]
-        up = _mean(imu.acc_mps2, b, trim)
+        up = still_mean(imu.acc_mps2, b, trim)
         h_imu, h_g = _horizontal_pair(R_pred, up)
         out.append(triad(up, h_imu, UP, h_g))
     return out
@@ -114,10 +116,10 @@ class _ImuContext:
 def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings, trim: int
                       ) -> tuple[np.ndarray, str, str | None]:
     """R_g_imu at the set position, the heading source and a warning if the magnetometer was refused."""
-    up = _mean(ctx.imu.acc_mps2, pre, trim)
+    up = still_mean(ctx.imu.acc_mps2, pre, trim)
     warning = None
     if ctx.mag_ref_g is not None:
-        m = _mean(ctx.imu.mag_ut, pre, trim)
+        m = still_mean(ctx.imu.mag_ut, pre, trim)
         # inclination: the field's angle below the horizontal (the magnetic dip), here and in the alignment
         dip = np.degrees(np.arcsin(np.clip(-(up @ m) / np.linalg.norm(up) / np.linalg.norm(m), -1, 1)))
         dip_ref = np.degrees(np.arcsin(np.clip(-ctx.mag_ref_g[2] / np.linalg.norm(ctx.mag_ref_g), -1, 1)))
@@ -165,7 +167,7 @@ def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0
             warnings.append(f"{name.replace('_', ' ')} {warning}")
         graph.add_transform("g", IMU_FRAME[name], strapdown(t, gyr[name], R0))
         graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], c.alignment.R_seg_imu)
-        g_here.append(float(np.linalg.norm(_mean(c.imu.acc_mps2, pre, trim))))
+        g_here.append(float(np.linalg.norm(still_mean(c.imu.acc_mps2, pre, trim))))
     R_g_imu = {name: graph.rotation("g", IMU_FRAME[name]) for name in IMUS}
     for name, g in zip(IMUS, g_here):
         acc_free[name] = free_acceleration(R_g_imu[name], ctx[name].imu.acc_mps2[i0:i1], g)
@@ -317,9 +319,9 @@ def _context_from_trial(name: str, imu: ImuRecording, layout: SessionLayout, set
         warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor was not a clean sagittal "
                         f"flexion (share {al.axis_share:.2f}, axis tilt {al.axis_tilt_deg:.0f}°)")
     use_mag = settings.use_magnetometer and imu.mag_ut is not None and \
-        float(np.linalg.norm(_mean(imu.mag_ut, layout.neutral, trim))) > 1.0  # µT: a live magnetometer
+        float(np.linalg.norm(still_mean(imu.mag_ut, layout.neutral, trim))) > 1.0  # µT: a live magnetometer
     # in the neutral posture R_g_seg = I, so R_g_imu = R_seg_imu (ERRATA §3.4.1)
-    mag_ref = al.R_seg_imu @ _mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
+    mag_ref = al.R_seg_imu @ still_mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
     stills = layout.stills[layout.stills.index(layout.neutral):]
 
     @functools.cache
