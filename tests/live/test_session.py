@@ -67,6 +67,23 @@ def test_streamed_session_gives_the_offline_throws(fs, handedness, with_mag):
     assert max(tails) < 15 * fs
 
 
+def test_the_throws_do_not_depend_on_how_the_stream_is_batched():
+    """A server that falls behind hands the analyzer large batches: one may end a throw and already hold the
+    next throw's fast motion (that throw was lost once — CI, two live sessions on two cores). Any batching, up
+    to the whole session in one batch, gives the offline throws."""
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=3, seed=41))
+    offline = analyze_session(sim.recording, sim.athlete)
+    stream, seconds = stream_of(sim.recording), float(sim.recording.t_s[-1])
+    assert len(offline.throws) == 3
+    for per_chunk_s in (0.5, 2.0, 5.0, 8.0, 11.0, 14.0, 17.0, 2 * seconds):
+        seen = feed_all(LiveAnalyzer(sim.athlete), stream, seconds, per_chunk_s=per_chunk_s)
+        assert [th.index for th, _ in seen] == [0, 1, 2], per_chunk_s
+        for (th, _), ref in zip(seen, offline.throws):
+            assert abs(th.start_s - ref.start_s) <= 2.01 / 250.0 and abs(th.end_s - ref.end_s) <= 2.01 / 250.0
+            assert th.peaks["elbow_varus_torque_nm"].value == pytest.approx(
+                ref.peaks["elbow_varus_torque_nm"].value, rel=0.01)
+
+
 def test_live_pose_follows_the_true_arm():
     sim = simulate_session(SimulationSettings(fs_hz=500.0, n_throws=2, seed=7))
     live = LiveAnalyzer(sim.athlete)

@@ -167,8 +167,7 @@ class LiveAnalyzer:
         t = self._asm.t_s()
         fa = self._asm.recording(self._asm.n_samples - added).forearm
         if not self._armed:
-            speed = float(np.linalg.norm(fa.gyr_rps, axis=1).max()) / DEG
-            self._armed = speed >= self.settings.analysis.segmentation.throw_min_peak_dps
+            self._armed = self._fast(fa.gyr_rps)
         now = float(t[-1])
         if now < self._next_check_s:
             return []
@@ -287,9 +286,17 @@ class LiveAnalyzer:
         self.throws.extend(new)
         self._top = max(self._top, layout.top_peak_dps)
         self._advance_to(rec, layout, layout.stills.index(layout.after[n - 1]))
-        self._armed = False  # re-armed by the next fast motion
+        # re-armed by the next fast motion — which a large batch may already hold (the next throw's start)
+        self._armed = self._fast(self._asm.recording(self._tail0).forearm.gyr_rps)
         self.last_error = None
         return new
+
+    def _fast(self, gyr_rps: np.ndarray) -> bool:
+        """Whether forearm rates (N, 3) rad/s reach a throw's minimum peak speed."""
+        if not len(gyr_rps):
+            return False
+        speed = float(np.linalg.norm(gyr_rps, axis=1).max()) / DEG
+        return speed >= self.settings.analysis.segmentation.throw_min_peak_dps
 
     def _advance_to(self, rec: ArmRecording, layout: SessionLayout, k: int) -> None:
         """Move the tail's start to still window ``k`` of the tail, carrying the attitude there."""
