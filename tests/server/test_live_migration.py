@@ -1,10 +1,12 @@
 """Migration 0002 (live sessions) on a real SQLite file holding data written under 0001: the sessions table is
-rebuilt (its CHECK gains 'live') keeping every row, id counter, index, trigger and foreign key."""
+rebuilt (its CHECK gains 'live') keeping every row, id counter, index, trigger and foreign key. Migration 0003
+(a remembered serial source) on data written under 0002."""
 
 from __future__ import annotations
 
 import shutil
 import sqlite3
+from pathlib import Path
 
 import pytest
 
@@ -12,12 +14,18 @@ from throwlab.store.db import connect
 from throwlab.store.migrate import MIGRATIONS_DIR, applied_versions, migrate
 
 
+def _upto(tmp_path, version: int) -> Path:
+    """A migrations folder holding the project's migrations 1..version."""
+    only = tmp_path / f"m{version:04d}"
+    only.mkdir(exist_ok=True)
+    for p in sorted(MIGRATIONS_DIR.glob("*.sql"))[:version]:
+        shutil.copy(p, only)
+    return only
+
+
 def _at_0001(tmp_path) -> sqlite3.Connection:
-    only = tmp_path / "m0001"
-    only.mkdir()
-    shutil.copy(MIGRATIONS_DIR / "0001_initial.sql", only)
     conn = connect(tmp_path / "t.db")
-    assert migrate(conn, only) == [1]
+    assert migrate(conn, _upto(tmp_path, 1)) == [1]
     return conn
 
 
@@ -73,7 +81,7 @@ def test_0002_rebuilds_sessions_keeping_rows_ids_indexes_triggers_and_foreign_ke
         c.execute("INSERT INTO sessions (athlete_id, recorded_at, source, digest, status, created_at) VALUES "
                   "(1, 'x', 'live', 'l', 'live', 'x')")
 
-    assert migrate(c) == [2]
+    assert migrate(c, _upto(tmp_path, 2)) == [2]
     assert applied_versions(c) == [1, 2]
     assert _dump(c) == before  # every row of every table, ids included
     assert indexes <= _schema(c, "index") and {"sessions_athlete_time", "sessions_time"} <= _schema(c, "index")
@@ -128,9 +136,26 @@ def test_0002_refuses_a_database_whose_rows_break_a_foreign_key_and_changes_noth
     c.execute("PRAGMA foreign_keys = ON")
     before = _dump(c)
     with pytest.raises(RuntimeError, match="foreign key"):
-        migrate(c)
+        migrate(c, _upto(tmp_path, 2))
     assert applied_versions(c) == [1]
     assert _dump(c) == before
     assert "live_streams" not in _schema(c, "table")
     assert "status IN ('queued', " in c.execute("SELECT sql FROM sqlite_master WHERE name = 'sessions'").fetchone()[0]
     assert c.execute("PRAGMA foreign_keys").fetchone()[0] == 1
+
+
+def test_0003_adds_the_remembered_serial_source_to_open_streams(tmp_path):
+    c = _at_0001(tmp_path)
+    _fill(c)
+    migrate(c, _upto(tmp_path, 2))
+    c.execute("INSERT INTO sessions (athlete_id, recorded_at, source, digest, status, created_at) VALUES "
+              "(1, 'x', 'live', 'live:1', 'live', 'x')")
+    c.execute("INSERT INTO live_streams (session_id, path, created_at) VALUES (7, 'live/7.txt', 'x')")
+    before = _dump(c)
+    assert migrate(c) == [3]
+    assert _dump(c)["sessions"] == before["sessions"]
+    assert [tuple(r) for r in c.execute("SELECT serial_port, serial_baudrate FROM live_streams")] == [(None, None)]
+    c.execute("UPDATE live_streams SET serial_port = '/dev/ttyUSB0', serial_baudrate = 115200")
+    with pytest.raises(sqlite3.IntegrityError):
+        c.execute("UPDATE live_streams SET serial_baudrate = 0")
+    assert c.execute("PRAGMA integrity_check").fetchone()[0] == "ok"

@@ -29,14 +29,19 @@ UNPLUG_AT_S = 15.0  # in the still between the alignment trial and the throw (de
 class Device:
     """Writes a recording's protocol lines at their real rate; lines due while unplugged are never written."""
 
-    def __init__(self, rec) -> None:
+    def __init__(self, rec, speed: float = 1.0) -> None:
         self.lines = list(recording_to_lines(rec.upper_arm, rec.forearm))
         self.t_s = np.sort(np.concatenate([rec.upper_arm.t_s, rec.forearm.t_s]), kind="stable")
+        self.speed = speed
         self.next = 0
         self.t0 = time.monotonic()
 
     def due(self) -> int:
-        return int(np.searchsorted(self.t_s, time.monotonic() - self.t0, side="right"))
+        return int(np.searchsorted(self.t_s, (time.monotonic() - self.t0) * self.speed, side="right"))
+
+    def resume(self) -> None:
+        """Go on from the next line as if no time had passed (a device that waited)."""
+        self.t0 = time.monotonic() - self.t_s[self.next] / self.speed
 
     def stream(self, port: Pty, until_s: float) -> bytes:
         out = bytearray()
@@ -128,3 +133,63 @@ def test_serial_port_at_real_rate_with_unplug_and_replug(srv, ports, bundles):
     assert admin.get(f"/sessions/{sid}/files/live_stream.txt").content == expected + DEVICE_MARKER
     final = live_throws(admin, sid)
     assert_same_throws(final, ref, FS_HZ)
+
+
+def test_a_restarted_server_opens_the_serial_port_again_by_itself(tmp_path, ports, bundles):
+    """The server dies (kill -9) while its serial source streams: started again, it re-opens the port by itself
+    and the session goes on (nothing before the crash lost, the break marked). A source stopped on purpose is
+    not restarted; nor is one whose port the server may no longer open."""
+    srv = ServerProcess(tmp_path / "server", THROWLAB_LIVE_SERIAL_PORTS=f"{ports}/tty*").start()
+    try:
+        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
+        team = admin.ok("POST", "/teams", 201, json={"name": "night bullpen"})
+        sim = sim_session(FS_HZ, 1, seed=51)
+        athlete = make_athlete(admin, team["id"], "restarted", sim)
+        ref = uploaded_throws(admin, athlete["id"], zip_bytes(bundles(FS_HZ, 1, 51)))
+        sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
+        link = ports / "ttyRESUME"
+        port = Pty(link)
+        admin.ok("POST", f"/live/{sid}/serial", json={"port": str(link), "baudrate": 115200})
+        live = lambda: admin.ok("GET", f"/live/{sid}")  # noqa: E731
+        wait_for(lambda: live()["device"] == "connected", 10, "the server to open the port")
+        device = Device(sim.recording, speed=4.0)
+        sent = device.stream(port, until_s=UNPLUG_AT_S)
+        wait_for(lambda: live()["stats"]["received_bytes"] == len(sent), 10, "every byte before the crash")
+
+        srv.kill()
+        srv.start()
+        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
+        wait_for(lambda: live()["device"] == "connected", 20, "the restarted server to re-open the port")
+        snap = live()
+        assert snap["source"] == f"serial:{link}" and snap["state"] == "streaming"
+        device.resume()
+        after = device.stream(port, until_s=1e9)
+        expected = sent + DEVICE_MARKER + after
+        wait_for(lambda: live()["stats"]["received_bytes"] == len(expected), 20, "every byte after the restart")
+        assert (srv.data / "live" / f"{sid}.txt").read_bytes() == expected
+        wait_for(lambda: live_throws(admin, sid), 20, "the live throw")
+        assert_same_throws(live_throws(admin, sid), ref, FS_HZ)
+
+        # stopped on purpose: a restart leaves it stopped
+        admin.ok("DELETE", f"/live/{sid}/serial")
+        srv.stop()
+        srv.start()
+        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
+        time.sleep(1.0)
+        assert live()["source"] is None and live()["state"] == "idle"
+
+        # a port the server may no longer open is not re-opened (and forgotten, with a warning in the log)
+        admin.ok("POST", f"/live/{sid}/serial", json={"port": str(link), "baudrate": 115200})
+        wait_for(lambda: live()["device"] == "connected", 10, "the port again")
+        srv.kill()
+        srv.extra_env["THROWLAB_LIVE_SERIAL_PORTS"] = "/dev/ttyUSB*"
+        srv.start()
+        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
+        wait_for(lambda: "not restarting its serial source" in srv.log.read_text(), 10, "the warning")
+        assert live()["source"] is None
+        port.unplug()
+        ended = admin.ok("POST", f"/live/{sid}/end", 202)
+        wait_job_done(admin, ended["job"]["id"])
+        assert_same_throws(live_throws(admin, sid), ref, FS_HZ)
+    finally:
+        srv.stop()

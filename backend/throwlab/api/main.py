@@ -98,7 +98,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
             app.state.queue, app.state.runner = queue, runner
             app.state.login_throttle = LoginThrottle(s.login_max_failures, s.login_window_s)
             hub = LiveHub(db, raw, runner, s.data_path, s.live_path,
-                          HubSettings(max_pending_bytes=int(s.live_buffer_mb * 1024 * 1024)))
+                          HubSettings(max_pending_bytes=int(s.live_buffer_mb * 1024 * 1024),
+                                      serial_ports=s.live_serial_patterns))
             app.state.live = hub
             await runner.start()
             try:

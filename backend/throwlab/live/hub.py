@@ -98,7 +98,9 @@ class HubSettings:
     replay_chunk_bytes: a stored stream is re-fed to the analyzer in pieces of this size on resume;
     pose_interval_s / status_interval_s: least time between pose / status events of a session;
     stats_save_s: how often the running stats are saved while streaming; serial_reconnect_s,
-    serial_read_timeout_s: the server-side serial source's (see :class:`SerialSource`)."""
+    serial_read_timeout_s: the server-side serial source's (see :class:`SerialSource`); serial_ports: the
+    device path patterns a server-side source may open (THROWLAB_LIVE_SERIAL_PORTS), checked again when a
+    remembered source is restarted after a server restart."""
 
     max_pending_bytes: int = 8 << 20
     replay_chunk_bytes: int = 256 << 10
@@ -107,6 +109,7 @@ class HubSettings:
     stats_save_s: float = 5.0
     serial_reconnect_s: float = 0.5
     serial_read_timeout_s: float = 0.1
+    serial_ports: tuple[str, ...] = ()
 
 
 class StreamClosed(ServiceError):
@@ -691,6 +694,7 @@ class LiveHub:
         self._end_locks: dict[int, asyncio.Lock] = collections.defaultdict(asyncio.Lock)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._ticker: asyncio.Task | None = None
+        self._resuming: asyncio.Task | None = None
         self._prev_signals: dict[int, Any] = {}
         self._closing = False
 
@@ -698,20 +702,23 @@ class LiveHub:
 
     async def start(self) -> None:
         """Remember the loop, remove stream files of sessions that ended (their bytes are in the raw store),
-        start the status ticker and make SIGINT/SIGTERM end the event streams first."""
+        start the status ticker, make SIGINT/SIGTERM end the event streams first, and restart the serial
+        sources that were running when the server last stopped (in the background)."""
         self._loop = asyncio.get_running_loop()
         self.live_dir.mkdir(parents=True, exist_ok=True)
         await asyncio.to_thread(self._remove_ended_files)
         self._ticker = asyncio.create_task(self._tick_loop(), name="throwlab-live-status")
         self._chain_exit_signals()
+        self._resuming = asyncio.create_task(self._resume_serial(), name="throwlab-live-serial-resume")
 
     async def stop(self) -> None:
         """End every event stream, stop every source, write and close every stream file."""
         self._closing = True
         self._restore_signals()
-        if self._ticker is not None:
-            self._ticker.cancel()
-            await asyncio.gather(self._ticker, return_exceptions=True)
+        for task in (self._resuming, self._ticker):
+            if task is not None:
+                task.cancel()
+                await asyncio.gather(task, return_exceptions=True)
         self._end_streams()
         runs = list(self._runs.values())
         self._runs.clear()
@@ -913,15 +920,48 @@ class LiveHub:
         return await asyncio.wrap_future(run.call(lambda: run.received_bytes))
 
     async def start_serial(self, session_id: int, port: str, baudrate: int) -> LiveRun:
+        """Start a server-side serial source and remember it (a restarted server starts it again)."""
         run = await self.open_run(session_id)
         run.start_serial(port, baudrate)
+        await asyncio.to_thread(self._remember_serial, session_id, port, baudrate)
         return run
 
     async def stop_serial(self, session_id: int) -> bool:
+        """Stop the session's serial source and forget it; whether one ran."""
         run = self._runs.get(session_id)
-        if run is None:
-            return False
-        return await asyncio.to_thread(run.stop_serial)
+        ran = False if run is None else await asyncio.to_thread(run.stop_serial)
+        await asyncio.to_thread(self._remember_serial, session_id, None, None)
+        return ran
+
+    def _remember_serial(self, session_id: int, port: str | None, baudrate: int | None) -> None:
+        with self.db.write() as w:
+            live_svc.remember_serial(w, session_id, port, baudrate)
+
+    async def _resume_serial(self) -> None:
+        """Start again the serial sources that ran when the server stopped (a crash or a restart must not
+        leave the bullpen's receiver unread). A port no longer allowed is forgotten, with a warning; a port
+        not plugged in yet is waited for, as after an unplug."""
+        remembered = await asyncio.to_thread(self._remembered_serial)
+        for session_id, port, baudrate in remembered:
+            try:
+                live_svc.check_serial_port(port, self.settings.serial_ports, must_exist=False)
+            except Invalid as exc:
+                log.warning("live session %s: not restarting its serial source: %s", session_id, exc.detail)
+                await asyncio.to_thread(self._remember_serial, session_id, None, None)
+                continue
+            try:
+                run = await self.open_run(session_id)
+                run.start_serial(port, baudrate)
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:  # another source attached first, or the stream file is gone
+                log.warning("live session %s: could not restart its serial source %s: %s", session_id, port, exc)
+                continue
+            log.info("live session %s: serial source %s restarted after the server restart", session_id, port)
+
+    def _remembered_serial(self) -> list[tuple[int, str, int]]:
+        with self.db.read() as r:
+            return live_svc.serial_sources(r)
 
     # --------------------------------------------------------------------------------------------- end
 

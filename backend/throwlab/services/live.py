@@ -18,9 +18,11 @@ Who may do what (on top of :mod:`.scope`: a session outside the user's reach is 
 
 from __future__ import annotations
 
+import fnmatch
 import json
 import os
 import sqlite3
+import stat
 import uuid
 from dataclasses import dataclass
 from datetime import datetime
@@ -122,6 +124,44 @@ def require_stream(db: Any, scope: Scope, session_id: int) -> Any:
     if row["live_ended_at"] is not None:
         raise Gone(f"live session {session_id} has ended; its analysis is job {row['job_id']}")
     return row
+
+
+def check_serial_port(port: str, patterns: tuple[str, ...], *, must_exist: bool = True) -> None:
+    """Refuse (Invalid, field ``port``) what is not a serial device path of this machine allowed by
+    ``patterns`` (THROWLAB_LIVE_SERIAL_PORTS; the path as given, so /dev/serial/by-id/… symlinks work).
+    Pyserial URLs (socket://, rfc2217://) are refused: they would make the server connect anywhere; so are
+    terminals (/dev/pts/*, /dev/tty) unless the server's owner allows them: the server would read someone's
+    keyboard. With ``must_exist`` false a missing path is accepted (a receiver not plugged in yet: the source
+    waits for it), a path that is not a character device never is."""
+    if "://" in port or not os.path.isabs(port):
+        raise Invalid(f"port must be the absolute path of a serial device of the server (e.g. /dev/ttyUSB0), "
+                      f"not {port!r}; GET /api/v1/live/ports lists them", field="port")
+    if not any(fnmatch.fnmatchcase(port, p) for p in patterns):
+        raise Invalid(f"{port} is not among the serial ports this server may open ({', '.join(patterns)}; "
+                      f"THROWLAB_LIVE_SERIAL_PORTS)", field="port")
+    try:
+        st = os.stat(port)
+    except OSError as exc:
+        if not must_exist and isinstance(exc, FileNotFoundError):
+            return
+        raise Invalid(f"no serial device at {port} ({exc.strerror}); GET /api/v1/live/ports lists the server's "
+                      f"ports", field="port") from None
+    if not stat.S_ISCHR(st.st_mode):
+        raise Invalid(f"{port} is not a serial device (not a character device)", field="port")
+
+
+def serial_sources(db: Any) -> list[tuple[int, str, int]]:
+    """(session id, port, baud rate) of the open live sessions whose server-side serial source was running
+    when the server last stopped (no scope: the server's own bookkeeping)."""
+    return [(int(r["session_id"]), r["serial_port"], int(r["serial_baudrate"])) for r in db.execute(
+        "SELECT session_id, serial_port, serial_baudrate FROM live_streams WHERE ended_at IS NULL "
+        "AND serial_port IS NOT NULL ORDER BY session_id")]
+
+
+def remember_serial(w: Any, session_id: int, port: str | None, baudrate: int | None = None) -> None:
+    """Record the session's running serial source (``port`` None: none runs — stopped on purpose)."""
+    w.execute("UPDATE live_streams SET serial_port = ?, serial_baudrate = ? WHERE session_id = ?",
+              (port, baudrate if port is not None else None, session_id))
 
 
 def require_serial_role(scope: Scope) -> None:
@@ -310,8 +350,8 @@ def finish_live(w: Any, queue: Any, session_id: int, user_id: int | None, files:
         w.execute("UPDATE sessions SET digest = ? WHERE id = ?", (digest, session_id))
     except sqlite3.IntegrityError:
         pass
-    w.execute("UPDATE live_streams SET ended_at = ?, stats_json = ? WHERE session_id = ?",
-              (utc_now_iso(), stats_json, session_id))
+    w.execute("UPDATE live_streams SET ended_at = ?, stats_json = ?, serial_port = NULL, serial_baudrate = NULL "
+              "WHERE session_id = ?", (utc_now_iso(), stats_json, session_id))
     return queue.enqueue(w, session_id, user_id)
 
 

@@ -4,11 +4,8 @@ websocket stream. Thin: access rules in :mod:`throwlab.services.live`, streaming
 from __future__ import annotations
 
 import asyncio
-import fnmatch
 import json
 import logging
-import os
-import stat
 from typing import Any
 
 from fastapi import APIRouter, Request, WebSocket, status
@@ -122,9 +119,10 @@ async def end_live(session_id: int, request: Request, scope: ScopeDep, db: DbDep
 async def start_serial(session_id: int, body: SerialStart, request: Request, scope: ScopeDep,
                        db: DbDep, settings: SettingsDep) -> LiveSession:
     """Stream from a serial port of the server's machine (admins, coaches, staff); it reconnects by itself
-    after an unplug. 409 if a source is attached. The port must match THROWLAB_LIVE_SERIAL_PORTS."""
+    after an unplug, and a restarted server opens it again until it is stopped. 409 if a source is attached.
+    The port must match THROWLAB_LIVE_SERIAL_PORTS."""
     await asyncio.to_thread(_read, db, svc.require_serial, scope, session_id)
-    _check_port(body.port, settings.live_serial_patterns)
+    svc.check_serial_port(body.port, settings.live_serial_patterns)
     await _hub(request).start_serial(session_id, body.port, body.baudrate)
     row = await asyncio.to_thread(_read, db, svc.get_live, scope, session_id)
     return _describe(request, row)
@@ -132,7 +130,8 @@ async def start_serial(session_id: int, body: SerialStart, request: Request, sco
 
 @router.delete("/{session_id}/serial", response_model=LiveSession)
 async def stop_serial(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> LiveSession:
-    """Stop the server-side serial source (the session stays live: idle)."""
+    """Stop the server-side serial source (the session stays live: idle; a restarted server leaves it
+    stopped)."""
     await asyncio.to_thread(_read, db, svc.require_serial, scope, session_id)
     if not await _hub(request).stop_serial(session_id):
         raise Invalid(f"live session {session_id} has no serial source running")
@@ -198,26 +197,6 @@ def _ended(db: Any, scope: Scope, session_id: int, job_id: int) -> LiveEnded:
         row = svc.get_live(r, scope, session_id)
         job = svc.job_row(r, job_id)
     return LiveEnded(session=SessionPublic.of(row), job=JobPublic.of(job))
-
-
-def _check_port(port: str, patterns: tuple[str, ...]) -> None:
-    """A serial device path of this machine allowed by ``patterns`` (THROWLAB_LIVE_SERIAL_PORTS; the path as
-    given, so /dev/serial/by-id/… symlinks work) that is a character device. Pyserial URLs (socket://,
-    rfc2217://) are refused: they would make the server connect anywhere; so are terminals (/dev/pts/*,
-    /dev/tty) unless the server's owner allows them: the server would read someone's keyboard."""
-    if "://" in port or not os.path.isabs(port):
-        raise Invalid(f"port must be the absolute path of a serial device of the server (e.g. /dev/ttyUSB0), "
-                      f"not {port!r}; GET /api/v1/live/ports lists them", field="port")
-    if not any(fnmatch.fnmatchcase(port, p) for p in patterns):
-        raise Invalid(f"{port} is not among the serial ports this server may open ({', '.join(patterns)}; "
-                      f"THROWLAB_LIVE_SERIAL_PORTS)", field="port")
-    try:
-        st = os.stat(port)
-    except OSError as exc:
-        raise Invalid(f"no serial device at {port} ({exc.strerror}); GET /api/v1/live/ports lists the server's "
-                      f"ports", field="port") from None
-    if not stat.S_ISCHR(st.st_mode):
-        raise Invalid(f"{port} is not a serial device (not a character device)", field="port")
 
 
 # --------------------------------------------------------------------------------------------- websocket
