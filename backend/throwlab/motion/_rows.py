@@ -1,0 +1,20 @@
+"""Row-wise sums and lengths of (N, 3) arrays.
+
+numpy's reductions over a short last axis (``v.sum(axis=1)``, ``np.linalg.norm(v, axis=1)`` on (N, 3)) cost
+about 20–30 ns per row, which dominates a session's still detection and shows in every throw. Adding the
+three columns is the same arithmetic, in the same order (bitwise equal results), at a tenth of the cost.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def row_sum(v: np.ndarray) -> np.ndarray:
+    """(N,) sum of each row of (N, 3) ``v``."""
+    return v[:, 0] + v[:, 1] + v[:, 2]
+
+
+def row_norm(v: np.ndarray) -> np.ndarray:
+    """(N,) Euclidean length of each row of (N, 3) ``v`` (equal to ``np.linalg.norm(v, axis=1)``)."""
+    return np.sqrt(row_sum(v * v))
