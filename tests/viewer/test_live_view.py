@@ -440,7 +440,7 @@ def _store_throw(db, sid: int, throw: dict) -> int:
 
 
 def test_views_start_for_the_first_viewer_and_stop_when_idle_or_ended(live_store, throws):
-    from throwlab.live.hub import LiveHub
+    from throwlab.api.live_hub import LiveHub
     from throwlab.viewer.live_view import DbThrows, LiveViewManager, check_viewable
 
     db, scope, sid, root = live_store

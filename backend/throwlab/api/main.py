@@ -3,7 +3,7 @@
 Start-up (the lifespan): create the data folder, take its server lock, apply the migrations, create the first
 admin if there are no users, open the store, start the job runner (worker processes, dispatcher) — which
 first requeues jobs a dead server left running — and the live hub (``app.state.live``: live sessions'
-streams, :mod:`throwlab.live.hub`). Shut-down reverses it: live streams are written and closed (the sessions
+streams, :mod:`throwlab.api.live_hub`). Shut-down reverses it: live streams are written and closed (the sessions
 stay live and resume later), running jobs go back to the queue.
 
 Once started, the objects made so far (modules, the app, settings) are frozen out of the garbage collector
@@ -29,7 +29,7 @@ from fastapi.responses import JSONResponse, RedirectResponse
 import throwlab
 from throwlab.jobs.queue import SQLiteJobQueue
 from throwlab.jobs.runner import JobRunner
-from throwlab.live.hub import HubSettings, LiveHub
+from throwlab.api.live_hub import HubSettings, LiveHub
 from throwlab.services import users as users_svc
 from throwlab.services.errors import ServiceError
 from throwlab.services.login_throttle import LoginThrottle

@@ -1,7 +1,9 @@
-"""Live sessions: the IMUs' line protocol (``docs/live_protocol.md``) and a serial-port source.
+"""Live sessions without a server: the IMUs' line protocol (``docs/live_protocol.md``), a serial-port source,
+pairing the two sensors' samples, and the online analysis.
 
-``protocol`` is pure (bytes in, arrays in SI units out); ``serial_source`` does the I/O (pyserial) and
-reconnects when the device is unplugged.
+``protocol``, ``assemble`` and ``session`` are pure (bytes in, arrays in SI units and throws out);
+``serial_source`` does the I/O (pyserial) and reconnects when the device is unplugged. The server's runtime
+for live streams (storage, events, sources) is :mod:`throwlab.api.live_hub`; nothing here imports the server.
 """
 
 from throwlab.live.protocol import (

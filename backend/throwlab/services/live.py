@@ -4,7 +4,7 @@ in one transaction).
 
 A live session is a ``sessions`` row (status ``live``, source ``live``) plus its ``live_streams`` row (the raw
 stream file, relative to the data folder; the ball mass; the parse counts; ``ended_at``). The streaming itself
-is :class:`throwlab.live.hub.LiveHub`'s; everything here is short SQL run inside the caller's read or write
+is :class:`throwlab.api.live_hub.LiveHub`'s; everything here is short SQL run inside the caller's read or write
 transaction, so access rules and writes go the way every other service's do.
 
 Who may do what (on top of :mod:`.scope`: a session outside the user's reach is 404):

@@ -1,5 +1,5 @@
 """Live sessions (docs/live_api.md): create, list, end; server-sent events; a server-side serial port; the
-websocket stream. Thin: access rules in :mod:`throwlab.services.live`, streaming in :mod:`throwlab.live.hub`."""
+websocket stream. Thin: access rules in :mod:`throwlab.services.live`, streaming in :mod:`throwlab.api.live_hub`."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from fastapi import APIRouter, Request, WebSocket, status
 from fastapi.responses import StreamingResponse
 from starlette.websockets import WebSocketDisconnect, WebSocketState
 
-from throwlab.live.hub import StreamClosed
+from throwlab.api.live_hub import StreamClosed
 from throwlab.services import live as svc
 from throwlab.services.errors import Invalid, ServiceError
 from throwlab.services.scope import Scope, User
@@ -346,6 +346,6 @@ async def _write_events(ws: WebSocket, hub: Any, run: Any, sub: Any) -> int:
 
 
 def _stats(run: Any) -> dict:
-    from throwlab.live.hub import stats_dict
+    from throwlab.api.live_hub import stats_dict
 
     return stats_dict(run.stats, run.received_bytes, run.t_last_s)

@@ -29,7 +29,11 @@ each marker and so sees exactly what the live parser saw.
 Resuming. After a restart a session still ``live`` keeps its file. The first source to attach (or an end)
 loads it: the file is re-parsed and fed to a fresh analyzer (in chunks, so the analyzer goes through the
 same states), throws whose index is already stored are not stored again, and the stream continues where the
-file ends (the websocket's ``hello`` says how many bytes are stored).
+file ends (the websocket's ``hello`` says how many bytes are stored). A server-side serial source running
+when the server stopped is remembered in the database and started again by :meth:`LiveHub.start`.
+
+Here, not in :mod:`throwlab.live` (which has no server parts): the hub stores through :mod:`throwlab.services`
+and publishes the API's own shapes (:mod:`throwlab.api.schemas`).
 
 Ending (:meth:`LiveHub.end`): the source is stopped, the worker writes what is queued and closes the file,
 the file goes into the raw store as ``live_stream.txt`` (verbatim) beside a ``session.json`` holding the body
