@@ -156,18 +156,21 @@ def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0
                       settings: AnalysisSettings, trim: int) -> _ThrowKinematics:
     """Initial attitude → strapdown → the frames graph (seed Fig. 17) for one throw window."""
     t = ctx["upper_arm"].imu.t_s[i0:i1]
-    graph = FrameGraph()
-    gyr, acc_free, g_here, warnings, sources = {}, {}, [], [], set()
+    gyr, R0, acc_free, g_here, warnings, sources = {}, {}, {}, [], [], set()
     for name in IMUS:
         c = ctx[name]
         gyr[name] = c.imu.gyr_rps[i0:i1] - _bias_series(c.imu, pre, post, i0, i1, trim)
-        R0, source, warning = _initial_attitude(c, pre, settings, trim)
+        R0[name], source, warning = _initial_attitude(c, pre, settings, trim)
         sources.add(source)
         if warning:
             warnings.append(f"{name.replace('_', ' ')} {warning}")
-        graph.add_transform("g", IMU_FRAME[name], strapdown(t, gyr[name], R0))
-        graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], c.alignment.R_seg_imu)
         g_here.append(float(np.linalg.norm(still_mean(c.imu.acc_mps2, pre, trim))))
+    # both IMUs in one call (one clock: one spline, one prefix scan), each exactly as on its own
+    R_g_imus = strapdown(t, np.stack([gyr[n] for n in IMUS], axis=1), np.stack([R0[n] for n in IMUS]))
+    graph = FrameGraph()
+    for k, name in enumerate(IMUS):
+        graph.add_transform("g", IMU_FRAME[name], R_g_imus[:, k])
+        graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], ctx[name].alignment.R_seg_imu)
     R_g_imu = {name: graph.rotation("g", IMU_FRAME[name]) for name in IMUS}
     for name, g in zip(IMUS, g_here):
         acc_free[name] = free_acceleration(R_g_imu[name], ctx[name].imu.acc_mps2[i0:i1], g)
