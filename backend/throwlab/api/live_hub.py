@@ -284,8 +284,11 @@ class LiveRun:
         (``connected`` / ``disconnected`` / ``reconnecting``); device_detail: why it disconnected.
     """
 
-    def __init__(self, hub: "LiveHub", inputs: Any, path: Path, data: bytes) -> None:
+    def __init__(self, hub: "LiveHub", inputs: Any, path: Path, data: bytes, analyze: bool = True) -> None:
+        """analyze: False for a run loaded only to be ended — the stored stream is parsed (for the final
+        counts) but not analysed: the end's job analyses all of it anyway."""
         self.hub, self.inputs, self.path = hub, inputs, path
+        self.analyze = analyze
         self.session_id: int = inputs.session_id
         self.settings = hub.settings
         athlete, _ = athlete_from_json(inputs.athlete_json, file="athlete record")
@@ -539,7 +542,7 @@ class LiveRun:
         for s in (batch.upper_arm, batch.forearm):
             if s.n_samples and (self.t_last_s is None or s.t_s[-1] > self.t_last_s):
                 self.t_last_s = float(s.t_s[-1])
-        if batch.n_samples:
+        if batch.n_samples and self.analyze:
             t0 = time.perf_counter()
             try:
                 new = self.analyzer.feed(batch)
@@ -879,8 +882,9 @@ class LiveHub:
 
     # -------------------------------------------------------------------------------------------- runs
 
-    async def open_run(self, session_id: int) -> LiveRun:
-        """The session's run, loading it (re-reading its stored stream) if this server has not yet."""
+    async def open_run(self, session_id: int, analyze: bool = True) -> LiveRun:
+        """The session's run, loading it (re-reading its stored stream) if this server has not yet;
+        ``analyze`` False: only to end it (see :class:`LiveRun`)."""
         async with self._open_lock:
             run = self._runs.get(session_id)
             if run is not None and run.storage_error and not run.ending:  # start again from what is on disk
@@ -889,12 +893,12 @@ class LiveHub:
             if run is None or run.finished:
                 if self._closing:
                     raise Unavailable("the server is shutting down")
-                run = await asyncio.to_thread(self._load_run, session_id)
+                run = await asyncio.to_thread(self._load_run, session_id, analyze)
                 self._runs[session_id] = run
                 run.start()
             return run
 
-    def _load_run(self, session_id: int) -> LiveRun:
+    def _load_run(self, session_id: int, analyze: bool = True) -> LiveRun:
         with self.db.read() as r:
             inputs = live_svc.run_inputs(r, session_id)
             row = live_svc.session_row(r, session_id)
@@ -906,7 +910,7 @@ class LiveHub:
         except FileNotFoundError:
             raise Unavailable(f"the raw stream file of live session {session_id} ({path}) is missing; the "
                               f"session cannot be resumed") from None
-        run = LiveRun(self, inputs, path, data)
+        run = LiveRun(self, inputs, path, data, analyze)
         run.session_row = row
         return run
 
@@ -976,7 +980,7 @@ class LiveHub:
 
     async def _end(self, session_id: int, user_id: int | None) -> int:
         async with self._end_locks[session_id]:
-            run = await self.open_run(session_id)
+            run = await self.open_run(session_id, analyze=False)  # a run not loaded yet: its job analyses it
             try:
                 stats_json = await asyncio.to_thread(run.finish)
                 job_id = await asyncio.to_thread(self._store_end, run, stats_json, user_id)
