@@ -1,8 +1,10 @@
-"""Row-wise sums and lengths of (N, 3) arrays.
+"""Row-wise sums, lengths and cross products of (N, 3) arrays.
 
 numpy's reductions over a short last axis (``v.sum(axis=1)``, ``np.linalg.norm(v, axis=1)`` on (N, 3)) cost
 about 20–30 ns per row, which dominates a session's still detection and shows in every throw. Adding the
 three columns is the same arithmetic, in the same order (bitwise equal results), at a tenth of the cost.
+``np.cross`` spends more on moving axes than on the arithmetic for a throw's few hundred rows; the
+component formula is the same arithmetic (bitwise equal) at half the cost.
 """
 
 from __future__ import annotations
@@ -18,3 +20,10 @@ def row_sum(v: np.ndarray) -> np.ndarray:
 def row_norm(v: np.ndarray) -> np.ndarray:
     """(N,) Euclidean length of each row of (N, 3) ``v`` (equal to ``np.linalg.norm(v, axis=1)``)."""
     return np.sqrt(row_sum(v * v))
+
+
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """(N, 3) row-wise ``a × b`` of (N, 3) or (3,) ``a`` and ``b`` (equal to ``np.cross(a, b)``)."""
+    ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
+    bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
+    return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)

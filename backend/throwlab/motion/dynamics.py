@@ -29,6 +29,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._rows import cross, row_norm
 from .anthropometry import SegmentParams
 
 GRAVITY_MPS2 = 9.80665
@@ -79,16 +80,19 @@ def _rot(R: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 def _inertia_term(R: np.ndarray, inertia_com: np.ndarray, omega: np.ndarray, alpha: np.ndarray,
                   extra_about_com: np.ndarray | None = None) -> np.ndarray:
-    """I α + ω × (I ω) in global axes, with I = R diag(inertia) Rᵀ (+ an extra inertia in segment axes)."""
+    """I α + ω × (I ω) in global axes, with I = R I_seg Rᵀ, I_seg = diag(inertia) (+ an extra inertia in
+    segment axes). Evaluated in segment axes (Euler's equations) and rotated back, the same quantity without
+    forming the (N, 3, 3) global inertia."""
     I_seg = np.diag(inertia_com) if extra_about_com is None else np.diag(inertia_com) + extra_about_com
-    I_g = R @ I_seg @ np.swapaxes(R, 1, 2)
-    return np.einsum("nij,nj->ni", I_g, alpha) + np.cross(omega, np.einsum("nij,nj->ni", I_g, omega))
+    omega_seg, alpha_seg = np.einsum("nji,nj->ni", R, omega), np.einsum("nji,nj->ni", R, alpha)
+    term_seg = alpha_seg @ I_seg.T + cross(omega_seg, omega_seg @ I_seg.T)
+    return np.einsum("nij,nj->ni", R, term_seg)
 
 
 def point_acceleration(a_ref_g: np.ndarray, omega_g: np.ndarray, alpha_g: np.ndarray,
                        rho_g: np.ndarray) -> np.ndarray:
     """(N, 3) acceleration of a point at ``rho_g`` (N, 3) from a reference point of the same rigid body."""
-    return a_ref_g + np.cross(alpha_g, rho_g) + np.cross(omega_g, np.cross(omega_g, rho_g))
+    return a_ref_g + cross(alpha_g, rho_g) + cross(omega_g, cross(omega_g, rho_g))
 
 
 def joint_loads(motion: ArmMotion, upper_arm: SegmentParams, forearm: SegmentParams, ball: Ball | None = None,
@@ -107,15 +111,15 @@ def joint_loads(motion: ArmMotion, upper_arm: SegmentParams, forearm: SegmentPar
         # eq. 66: inertia about the elbow, gravity only; the elbow's acceleration is ignored
         r = forearm.r_com_seg
         parallel = m_f * (r @ r * np.eye(3) - np.outer(r, r))
-        T_e = _inertia_term(Rf, forearm.inertia_com_kgm2, wf, af, parallel) - np.cross(r_cf_e, m_f * gvec)
+        T_e = _inertia_term(Rf, forearm.inertia_com_kgm2, wf, af, parallel) - cross(r_cf_e, m_f * gvec)
     else:
-        T_e = _inertia_term(Rf, forearm.inertia_com_kgm2, wf, af) + np.cross(r_cf_e, F_e)
+        T_e = _inertia_term(Rf, forearm.inertia_com_kgm2, wf, af) + cross(r_cf_e, F_e)
     if ball is not None and ball.mass_kg > 0:
         r_b_e = _rot(Rf, ball.position_fm_m)
         a_b = point_acceleration(motion.a_imu_fm_g, wf, af, _rot(Rf, ball.position_fm_m - forearm.sensor_position_m))
         F_b = ball.mass_kg * (a_b - gvec) * ball.held[:, None]
         F_e = F_e + F_b
-        T_e = T_e + np.cross(r_b_e, F_b)
+        T_e = T_e + cross(r_b_e, F_b)
     # upper arm: centre of mass from the upper-arm IMU; vectors from the shoulder
     r_cu_s = _rot(Ru, upper_arm.r_com_seg)
     r_e_s = _rot(Ru, upper_arm.r_distal_seg)
@@ -126,14 +130,14 @@ def joint_loads(motion: ArmMotion, upper_arm: SegmentParams, forearm: SegmentPar
     if seed_simplified:
         r = upper_arm.r_com_seg
         parallel = m_u * (r @ r * np.eye(3) - np.outer(r, r))
-        T_s = (_inertia_term(Ru, upper_arm.inertia_com_kgm2, wu, au, parallel) + T_e + np.cross(r_e_s, F_e)
-               - np.cross(r_cu_s, m_u * gvec))                          # eq. 68 with eqs 69–70
+        T_s = (_inertia_term(Ru, upper_arm.inertia_com_kgm2, wu, au, parallel) + T_e + cross(r_e_s, F_e)
+               - cross(r_cu_s, m_u * gvec))                             # eq. 68 with eqs 69–70
     else:
-        T_s = (_inertia_term(Ru, upper_arm.inertia_com_kgm2, wu, au) + T_e + np.cross(r_cu_s, m_u * (a_cu - gvec))
-               + np.cross(r_e_s, F_e))
+        T_s = (_inertia_term(Ru, upper_arm.inertia_com_kgm2, wu, au) + T_e + cross(r_cu_s, m_u * (a_cu - gvec))
+               + cross(r_e_s, F_e))
     z_um, x_um, z_fm = Ru[:, :, 2], Ru[:, :, 0], Rf[:, :, 2]
-    varus_axis = np.cross(z_fm, x_um)
-    varus_axis /= np.maximum(np.linalg.norm(varus_axis, axis=1, keepdims=True), 1e-12)
+    varus_axis = cross(z_fm, x_um)
+    varus_axis /= np.maximum(row_norm(varus_axis), 1e-12)[:, None]
     return JointLoads(
         elbow_force_g_n=F_e, elbow_torque_g_nm=T_e, shoulder_force_g_n=F_s, shoulder_torque_g_nm=T_s,
         elbow_varus_torque_nm=np.einsum("ij,ij->i", T_e, varus_axis),
@@ -157,10 +161,10 @@ KINETIC_SERIES = ("elbow_force_n", "elbow_torque_nm", "shoulder_force_n", "shoul
 def load_series(loads: JointLoads) -> dict[str, np.ndarray]:
     """The output contract's six kinetic series (N,): four magnitudes, two signed components."""
     return {
-        "elbow_force_n": np.linalg.norm(loads.elbow_force_g_n, axis=1),
-        "elbow_torque_nm": np.linalg.norm(loads.elbow_torque_g_nm, axis=1),
-        "shoulder_force_n": np.linalg.norm(loads.shoulder_force_g_n, axis=1),
-        "shoulder_torque_nm": np.linalg.norm(loads.shoulder_torque_g_nm, axis=1),
+        "elbow_force_n": row_norm(loads.elbow_force_g_n),
+        "elbow_torque_nm": row_norm(loads.elbow_torque_g_nm),
+        "shoulder_force_n": row_norm(loads.shoulder_force_g_n),
+        "shoulder_torque_nm": row_norm(loads.shoulder_torque_g_nm),
         "elbow_varus_torque_nm": loads.elbow_varus_torque_nm,
         "shoulder_internal_rotation_torque_nm": loads.shoulder_internal_rotation_torque_nm,
     }

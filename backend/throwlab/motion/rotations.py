@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._rows import cross as _cross, row_norm
+
 DEG = np.pi / 180.0
 
 
@@ -41,8 +43,8 @@ def rotation_rates(R_g_um: np.ndarray, R_g_fm: np.ndarray, omega_um_g: np.ndarra
     """
     z_um, z_fm = R_g_um[:, :, 2], R_g_fm[:, :, 2]
     e_um, e_fm = z_um, -z_fm
-    cross = np.cross(e_um, e_fm)
-    sin_t = np.linalg.norm(cross, axis=1)
+    cross = _cross(e_um, e_fm)
+    sin_t = row_norm(cross)
     n = cross / np.maximum(sin_t, 1e-12)[:, None]
     w_rel = omega_fm_g - omega_um_g
     return RotationRates(

@@ -19,6 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import cumulative_simpson
 
+from ._rows import row_norm
+
 G_UP = np.array([0.0, 0.0, 1.0])
 
 
@@ -42,8 +44,14 @@ def free_acceleration(R_g_imu: np.ndarray, acc_imu_mps2: np.ndarray, g_mps2: flo
     return np.einsum("nij,nj->ni", R_g_imu, acc_imu_mps2) - g_mps2 * G_UP
 
 
+def _rot(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """(N, 3) ``R_k v`` of (N, 3, 3) ``R`` and a (3,) vector (einsum: faster than ``R @ v``)."""
+    return np.einsum("nij,j->ni", R, v)
+
+
 def integrate_zupt(t_s: np.ndarray, a_g: np.ndarray, p0_g: np.ndarray) -> np.ndarray:
-    """(N, 3) position from acceleration (N, 3), at rest at both ends of the window, starting at p0_g (3,)."""
+    """(N, 3) position from acceleration (N, 3), at rest at both ends of the window, starting at p0_g (3,).
+    Columns are independent: (N, 3k) and (3k,) integrate k points at once."""
     v = cumulative_simpson(a_g, x=t_s, axis=0, initial=0.0)
     frac = ((t_s - t_s[0]) / (t_s[-1] - t_s[0]))[:, None]
     v = v - frac * v[-1]
@@ -63,16 +71,18 @@ def arm_path(t_s: np.ndarray, R_g_um: np.ndarray, R_g_fm: np.ndarray, a_imu_um_g
     l_fm = np.array([0.0, 0.0, -forearm_length_m])
     p0_ium = R_g_um[0] @ r_imu_um
     p0_ifm = R_g_um[0] @ l_um + R_g_fm[0] @ r_imu_fm
-    p_ium = integrate_zupt(t_s, a_imu_um_g, p0_ium)
-    p_ifm = integrate_zupt(t_s, a_imu_fm_g, p0_ifm)
-    elbow_um = p_ium - R_g_um @ r_imu_um + R_g_um @ l_um          # eqs 34–35
-    elbow_fm = p_ifm - R_g_fm @ r_imu_fm                          # eq. 36
+    # both IMUs in one integration (one clock; each column on its own)
+    p = integrate_zupt(t_s, np.concatenate([a_imu_um_g, a_imu_fm_g], axis=1), np.concatenate([p0_ium, p0_ifm]))
+    p_ium, p_ifm = p[:, :3], p[:, 3:]
+    l_um_g = _rot(R_g_um, l_um)
+    elbow_um = p_ium - _rot(R_g_um, r_imu_um) + l_um_g            # eqs 34–35
+    elbow_fm = p_ifm - _rot(R_g_fm, r_imu_fm)                     # eq. 36
     elbow = elbow_weight * elbow_um + (1.0 - elbow_weight) * elbow_fm  # eq. 38
     return ArmPath(
-        p_shoulder_g=elbow - R_g_um @ l_um,
+        p_shoulder_g=elbow - l_um_g,
         p_elbow_g=elbow,
-        p_wrist_g=elbow + R_g_fm @ l_fm,
+        p_wrist_g=elbow + _rot(R_g_fm, l_fm),
         p_imu_um_g=p_ium,
         p_imu_fm_g=p_ifm,
-        elbow_mismatch_m=np.linalg.norm(elbow_um - elbow_fm, axis=1),
+        elbow_mismatch_m=row_norm(elbow_um - elbow_fm),
     )
