@@ -18,6 +18,8 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.spatial.transform import Rotation
 
+from ._rows import cross
+
 _GAUSS = np.sqrt(3.0) / 6.0
 
 
@@ -34,8 +36,8 @@ def triad(primary_imu: np.ndarray, secondary_imu: np.ndarray, primary_g: np.ndar
     """
     def basis(p: np.ndarray, s: np.ndarray) -> np.ndarray:
         t1 = _unit(p)
-        t2 = _unit(np.cross(t1, s))
-        return np.stack([t1, t2, np.cross(t1, t2)], axis=1)
+        t2 = _unit(cross(t1, s))  # np.cross costs ~15 µs on (3,) vectors; this is the same arithmetic
+        return np.stack([t1, t2, cross(t1, t2)], axis=1)
 
     return basis(primary_g, secondary_g) @ basis(primary_imu, secondary_imu).T
 
@@ -50,7 +52,7 @@ def strapdown_increments(t_s: np.ndarray, gyr_rps: np.ndarray) -> Rotation:
     spline = CubicSpline(t_s, gyr_rps, axis=0, bc_type="not-a-knot")
     t0 = t_s[:-1].reshape(h.shape)
     w1, w2 = spline((t0 + h * (0.5 - _GAUSS)).ravel()), spline((t0 + h * (0.5 + _GAUSS)).ravel())
-    theta = 0.5 * h * (w1 + w2) + (np.sqrt(3.0) / 12.0) * h**2 * np.cross(w1, w2)
+    theta = 0.5 * h * (w1 + w2) + (np.sqrt(3.0) / 12.0) * h**2 * cross(w1, w2)
     return Rotation.from_rotvec(theta)
 
 

@@ -63,7 +63,7 @@ from dataclasses import dataclass
 import numpy as np
 import pywt
 from scipy.ndimage import convolve1d, maximum_filter1d
-from scipy.signal import butter, sosfiltfilt
+from scipy.signal import butter, sosfilt, sosfilt_zi
 
 _MAD_TO_SIGMA = 0.6745  # median(|N(0, 1)|)
 
@@ -165,14 +165,26 @@ def butter_coefficients(order: int, cutoff_nyquist: float) -> tuple[np.ndarray, 
 
 
 @functools.lru_cache(maxsize=64)
-def _sos(order: int, cutoff_nyquist: float) -> np.ndarray:
-    """The design in second-order sections, made once per (order, cut-off): the pipeline filters every throw
-    with the same two."""
-    return butter(order, cutoff_nyquist, btype="low", output="sos")  # callers only read it
+def _design(order: int, cutoff_nyquist: float) -> tuple[np.ndarray, np.ndarray]:
+    """The design in second-order sections and its steady-state initial conditions for a unit step
+    (``sosfilt_zi``, (sections, 2)), made once per (order, cut-off): the pipeline filters every throw with
+    the same two."""
+    sos = butter(order, cutoff_nyquist, btype="low", output="sos")
+    return sos, sosfilt_zi(sos)  # callers only read them
 
 
 def _lowpass(a: np.ndarray, cutoff_nyquist: float, order: int) -> np.ndarray:
-    return sosfiltfilt(_sos(order, float(cutoff_nyquist)), a, axis=0, padtype="odd", padlen=_padlen(order))
+    """``sosfiltfilt(sos, a, axis=0, padtype="odd", padlen=_padlen(order))`` step by step, with the same
+    result (bitwise): odd extension, forward pass, backward pass, each started in the steady state of its
+    first sample. Written out so that the initial conditions come from the cached design; ``sosfiltfilt``
+    derives them again on every call, which was half its time on a throw's few hundred samples."""
+    sos, zi = _design(order, float(cutoff_nyquist))
+    zi = zi.reshape(zi.shape + (1,) * (a.ndim - 1))     # broadcast over the columns of (N, k) input
+    n = _padlen(order)
+    ext = np.concatenate([2 * a[:1] - a[n:0:-1], a, 2 * a[-1:] - a[-2:-n - 2:-1]])
+    y, _ = sosfilt(sos, ext, axis=0, zi=zi * ext[0])
+    y, _ = sosfilt(sos, y[::-1], axis=0, zi=zi * y[-1])
+    return y[::-1][n:-n]
 
 
 def lowpass(x: np.ndarray, cutoff_nyquist: float, *, order: int = 3) -> np.ndarray:
