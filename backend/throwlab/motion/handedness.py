@@ -22,6 +22,7 @@ from .recording import ArmRecording, ImuRecording
 MIRROR = np.diag([-1.0, 1.0, 1.0])
 _POLAR = np.array([-1.0, 1.0, 1.0])
 _AXIAL = np.array([1.0, -1.0, -1.0])
+_MIRROR_SIGNS = np.outer(_POLAR, _POLAR)  # M R M flips the signs of R's first row and column
 
 
 def mirror_imu(rec: ImuRecording) -> ImuRecording:
@@ -40,8 +41,8 @@ def mirror_points(p: np.ndarray) -> np.ndarray:
 
 
 def mirror_rotation(R: np.ndarray) -> np.ndarray:
-    """(…, 3, 3) rotation between mirrored frames, ``M R M``."""
-    return MIRROR @ R @ MIRROR
+    """(…, 3, 3) rotation between mirrored frames, ``M R M`` (as sign flips: exact, and no batched matmul)."""
+    return R * _MIRROR_SIGNS
 
 
 def mirror_athlete(athlete: Athlete) -> Athlete:
