@@ -65,9 +65,10 @@ def _ws(server, path: str) -> str:
 
 class Device(threading.Thread):
     """Streams ``lines`` into live session ``sid`` over the websocket, SPEED× real time, reading the server's
-    messages as they come (hello, stats, throw); ``stop`` cuts it short."""
+    messages as they come (hello, stats, throw); ``stop`` cuts it short. With ``hold_at`` it waits before
+    that line until ``release`` is set (then goes on at its rate)."""
 
-    def __init__(self, server, token: str, sid: int, lines: list[bytes]) -> None:
+    def __init__(self, server, token: str, sid: int, lines: list[bytes], hold_at: int | None = None) -> None:
         super().__init__(daemon=True)
         self.ws = connect(_ws(server, f"/live/{sid}"), additional_headers={"Authorization": f"Bearer {token}"},
                           open_timeout=30)
@@ -76,6 +77,7 @@ class Device(threading.Thread):
         self.lines, self.messages, self.error = lines, [], None
         self.stop = threading.Event()
         self.done = threading.Event()
+        self.hold_at, self.release = hold_at, threading.Event()
         self._reader = threading.Thread(target=self._read, daemon=True)
         self._reader.start()
 
@@ -93,6 +95,10 @@ class Device(threading.Thread):
             for k in range(0, len(self.lines), per):
                 if self.stop.is_set():
                     return
+                if self.hold_at is not None and k >= self.hold_at and not self.release.is_set():
+                    waited = time.monotonic()
+                    self.release.wait(60)
+                    t0 += time.monotonic() - waited
                 self.ws.send(b"".join(self.lines[k:k + per]))
                 ahead = t0 + (k // per + 1) * CHUNK_S / SPEED - time.monotonic()
                 if ahead > 0:
@@ -174,10 +180,13 @@ def test_a_coach_watches_throws_and_the_moving_arm_arrive_live(browser, server, 
     device = None
     try:
         watcher.wait_for(lambda w: "/world/live/forearm/wrist" in w.nodes, 30, "the live arm")
-        device = Device(server, _bearer(server, "a-coach@test"), sid, device_lines)
+        # the device holds after 1 s of samples, inside the alignment trial's first still: the page says what to do
+        device = Device(server, _bearer(server, "a-coach@test"), sid, device_lines, hold_at=2 * 250)
         t_start = time.monotonic()
         device.start()
         page.wait_for_selector("#state-title:has-text('Streaming')", timeout=30000)
+        assert "neutral posture" in page.inner_text("#alignment-hint")
+        device.release.set()
 
         # the arm moves in the 3-D view while the athlete moves: the rendered view changes between two new poses
         before, after = _moving_arm(page, watcher)

@@ -146,6 +146,10 @@ def test_the_status_line_says_what_a_coach_needs():
     line = status_text({"state": "streaming", "device": "reconnecting", "throws": 1}, "Throw 1 · x", False)
     assert "streaming" in line and "device reconnecting" in line and "1 throw" in line and "Throw 1 · x" in line
     assert "3 throws" in status_text({"state": "idle", "throws": 3}, None, False)
+    waiting = status_text({"state": "streaming", "analysis": "waiting for the alignment trial"}, None, False)
+    assert "The arm appears after the alignment trial" in waiting
+    assert "alignment" not in status_text({"state": "streaming", "analysis": "ready: throws are analysed as they end"},
+                                          None, False)
     assert status_text({"state": "streaming"}, "Throw 1", True).startswith("**Session ended.**")
 
 

@@ -38,6 +38,7 @@ from typing import Any, AsyncIterator, Callable, Protocol
 
 import numpy as np
 
+from throwlab.live.session import WAITING
 from throwlab.services.errors import ServiceError
 from throwlab.services.scope import Scope
 
@@ -240,6 +241,9 @@ def status_text(snapshot: dict | None, last_throw: str | None, ended: bool) -> s
     n = (snapshot or {}).get("throws")
     if n is not None:
         line += f" · {n} throw{'s' if n != 1 else ''}"
+    if state == "streaming" and (snapshot or {}).get("analysis") == WAITING:
+        line += ("  \nThe arm appears after the alignment trial: 3 s still in the neutral posture, 5 straight-arm "
+                 "raises forward, still again")
     if last_throw:
         line += f"  \nLast: {last_throw}"
     return line
