@@ -73,7 +73,10 @@ class FrameGraph:
     def rotation(self, to: str, frm: str) -> np.ndarray:
         """R_to_from, composed along the path (eq. 8): ``R_to_frm = R_to_k … R_2_1 R_1_frm``."""
         nodes = self.path(to, frm)
-        R = np.eye(3)
-        for a, b in zip(nodes[:-1], nodes[1:]):
-            R = self._edges[b][a] @ R
+        edges = [self._edges[b][a] for a, b in zip(nodes[:-1], nodes[1:])]
+        if not edges:
+            return np.eye(3)
+        R = np.array(edges[0], order="C")  # a new array, never the stored edge itself
+        for E in edges[1:]:
+            R = E @ R
         return R
