@@ -19,6 +19,12 @@ How it is built:
 - The event loop owns one websocket at a time and reconnects with exponential backoff (0.25 s … 5 s).
   Frames end at line boundaries (a line is split only when a single line is longer than a frame).
 
+With ``--save DIR`` the command also keeps a local copy: ``DIR/live_stream.txt`` holds exactly the bytes of
+the server's raw stream from this run on (the device's bytes as read, :data:`DEVICE_MARKER` where it went
+away), appended and fsynced about once a second, and ``DIR/session.json`` the athlete's body and the ball
+mass — a session bundle ``throwlab analyze DIR`` reads, or that can be uploaded, if the server never gets the
+rest.
+
 Exit codes: 0 the session was ended (or left live with ``--no-end``) with every byte stored; 1 the stream
 stopped with bytes the server did not store, or the session was ended elsewhere, or ending it failed; 2 bad
 input or a refusal before streaming (options, token, athlete, session, the server unreachable at the start).
@@ -60,6 +66,10 @@ POST /api/v1/auth/tokens while logged in; it is shown only once:
        http://127.0.0.1:8000/api/v1/auth/login                    # answers {"csrf_token": "...", ...}
   curl -b jar -H 'X-CSRF-Token: <csrf_token>' -H 'Content-Type: application/json' \\
        -d '{"name": "bullpen laptop"}' http://127.0.0.1:8000/api/v1/auth/tokens    # answers {"token": ...}
+
+local copy: with --save DIR the stream is also kept on this machine, as a session bundle (DIR/live_stream.txt,
+exactly the server's stream file; DIR/session.json, the athlete's body and the ball mass). If the server is
+lost for good: throwlab analyze DIR, or upload DIR's two files on the athlete's page.
 
 exit codes: 0 ended (or left live with --no-end) with every byte stored; 1 bytes left unstored, or the
 session was ended elsewhere; 2 bad options, token, athlete or session, or the server unreachable at start.
@@ -223,6 +233,51 @@ class Outbox:
         return out
 
 
+# ------------------------------------------------------------------------------------------- local copy
+
+
+class LocalCopy:
+    """``throwlab stream --save DIR``: the stream as the server stores it, kept on this machine too.
+
+    ``DIR/live_stream.txt`` gets every byte appended as read (markers included), fsynced at most every
+    ``sync_s`` seconds and at :meth:`close`; ``DIR/session.json`` is written once (atomically). A folder that
+    already holds a stream is appended to (``--resume`` into the same folder continues it).
+    """
+
+    STREAM = "live_stream.txt"
+    SESSION = "session.json"
+
+    def __init__(self, folder: str | os.PathLike, session_doc: dict, sync_s: float = 1.0) -> None:
+        import json
+        from pathlib import Path
+
+        self.folder = Path(folder)
+        self.folder.mkdir(parents=True, exist_ok=True)
+        self.stream, self.session = self.folder / self.STREAM, self.folder / self.SESSION
+        tmp = self.session.with_name(self.session.name + ".tmp")
+        tmp.write_text(json.dumps(session_doc, indent=1) + "\n", encoding="utf-8")
+        os.replace(tmp, self.session)
+        self._fd = os.open(self.stream, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self._sync_s = sync_s
+        self._synced = time.monotonic()
+        self.bytes_written = 0
+
+    def append(self, data: bytes) -> None:
+        view = memoryview(data)
+        while view:
+            view = view[os.write(self._fd, view):]
+        self.bytes_written += len(data)
+        if time.monotonic() - self._synced >= self._sync_s:
+            os.fsync(self._fd)
+            self._synced = time.monotonic()
+
+    def close(self) -> None:
+        if self._fd >= 0:
+            os.fsync(self._fd)
+            os.close(self._fd)
+            self._fd = -1
+
+
 # ------------------------------------------------------------------------------------------------ output
 
 
@@ -297,6 +352,8 @@ class StreamSettings:
         backoff_s: first and longest wait between reconnection attempts to the server, s.
         drain_timeout_s: at the end, how long to wait for the server to store what is left, s.
         status_every_s: status line refresh period (terminal only), s.
+        save_dir: where to keep the local copy (``live_stream.txt`` + ``session.json``); None: none.
+        save_sync_s: how often the local copy is fsynced, s.
     """
 
     port: str
@@ -313,6 +370,8 @@ class StreamSettings:
     backoff_s: tuple[float, float] = (0.25, 5.0)
     drain_timeout_s: float = 20.0
     status_every_s: float = 0.25
+    save_dir: str | None = None
+    save_sync_s: float = 1.0
 
     @property
     def ws_url(self) -> str:
@@ -365,6 +424,7 @@ class Streamer:
         self._input_closed = False
         self._warned = 0
         self._catch_up = None             # the task printing throws stored while the websocket was down
+        self._copy: LocalCopy | None = None
 
     @property
     def n_throws(self) -> int:
@@ -405,6 +465,8 @@ class Streamer:
         self.local_stats = stats
         if raw:
             self.outbox.add_data(raw)
+            if self._copy is not None:
+                self._copy.append(raw)
             self._wake.set()
         for m in malformed:
             n = self._shown_examples.get(m.reason, 0)
@@ -425,13 +487,27 @@ class Streamer:
             reason = status.partition(": ")[2]
             if self.device_state == "connected":
                 self.device_state = "disconnected"
-                self.outbox.add_device("disconnected", "throwlab stream stopped" if reason == "stopped" else reason)
+                self._add_disconnected("throwlab stream stopped" if reason == "stopped" else reason)
                 self._wake.set()
                 if reason != "stopped":
                     self.con.err(f"device disconnected: {reason}; waiting for it to come back")
             elif self.device_state == "waiting" and not self._waiting_reported:
                 self._waiting_reported = True
                 self.con.err(f"waiting for the device at {self.s.port} ({reason})")
+
+    def _add_disconnected(self, detail: str) -> None:
+        """Tell the server the device went away (it appends the marker; so does the local copy)."""
+        self.outbox.add_device("disconnected", detail)
+        if self._copy is not None:
+            self._copy.append(DEVICE_MARKER)
+
+    async def _open_copy(self, client, live: dict) -> "LocalCopy":
+        session = live["session"]
+        athlete = await self._http(client, "GET", f"/athletes/{session['athlete_id']}")
+        doc = {"athlete": athlete["body"], "ball_mass_kg": float(live.get("ball_mass_kg") or 0.0)}
+        copy = LocalCopy(self.s.save_dir, doc, self.s.save_sync_s)
+        self.con.err(f"keeping a local copy in {copy.folder}/ ({copy.stream.name}, {copy.session.name})")
+        return copy
 
     # ------------------------------------------------------------------------------------------ HTTP
 
@@ -708,8 +784,15 @@ class Streamer:
                 return 1
             self.server_state = "connected"
             self.outbox = Outbox(received)
+            if self.s.save_dir is not None:
+                try:
+                    self._copy = await self._open_copy(client, live)
+                except (Refused, ConnectionError, OSError) as exc:
+                    await ws.close()
+                    print(f"session {self.session_id} stays live; resume it with --resume {self.session_id}")
+                    return _fail(f"--save {self.s.save_dir}: {exc}")
             if self.s.resume is not None:  # a line the previous stream left unfinished is cut off here
-                self.outbox.add_device("disconnected", "throwlab stream resumes the session")
+                self._add_disconnected("throwlab stream resumes the session")
                 self._wake.set()
             serial_stop = threading.Event()
             thread = threading.Thread(target=self._serial_thread, args=(loop, serial_stop), daemon=True,
@@ -805,8 +888,14 @@ class Streamer:
             self.con.err(f"throwlab: error: {self._fatal}")
             code = self._fatal_code
         left = self.outbox.unacked_bytes
+        if self._copy is not None:
+            self._copy.close()
         if left:
             self.con.err(f"throwlab: error: the server has not stored the last {left:,d} bytes of the stream")
+            if self._copy is not None:
+                self.con.err(f"throwlab: every byte is in the local copy {self._copy.folder}/: analyse it with "
+                             f"`throwlab analyze {self._copy.folder}` or upload its {self._copy.stream.name} and "
+                             f"{self._copy.session.name} on the athlete's page")
             code = code or 1
         if self._ended_job is not None:
             self.con.out(f"session {self.session_id} ended; analysis job {self._ended_job}")
@@ -850,6 +939,13 @@ def cmd_stream(args: argparse.Namespace) -> int:
     if args.resume is not None and (args.athlete is not None or args.setup is not None
                                     or args.ball_mass is not None):
         return _fail("--resume continues an existing session: leave out --athlete, --setup and --ball-mass")
+    if args.save is not None:
+        folder = os.path.abspath(args.save)
+        if os.path.exists(folder) and not os.path.isdir(folder):
+            return _fail(f"--save {args.save}: not a folder")
+        if args.resume is None and os.path.exists(os.path.join(folder, LocalCopy.STREAM)):
+            return _fail(f"--save {args.save}: it already holds a {LocalCopy.STREAM} (of another session?); choose "
+                         f"a new folder, or continue that session with --resume ID")
     try:  # a bad URL or baud rate fails here; a device that is not plugged in yet is waited for
         import serial
 
@@ -858,7 +954,7 @@ def cmd_stream(args: argparse.Namespace) -> int:
         return _fail(f"--serial {args.serial!r}: {exc}")
     settings = StreamSettings(port=args.serial, server=server, token=token.strip(), baudrate=args.baud,
                               athlete_id=args.athlete, setup_id=args.setup, ball_mass_kg=args.ball_mass,
-                              resume=args.resume, end=not args.no_end)
+                              resume=args.resume, end=not args.no_end, save_dir=args.save)
     import asyncio
 
     console = Console(sys.stderr.isatty())
@@ -891,6 +987,9 @@ def add_stream_parser(subparsers) -> None:
                    help="mass of the ball held until release (a baseball: 0.145; default none)")
     s.add_argument("--resume", type=int, default=None, metavar="SESSION_ID",
                    help="continue a live session (after --no-end, a crash, or from another machine)")
+    s.add_argument("--save", default=None, metavar="DIR",
+                   help="also keep the stream on this machine, as a session bundle in DIR (live_stream.txt + "
+                   "session.json; throwlab analyze DIR reads it)")
     s.add_argument("--no-end", action="store_true",
                    help="on Ctrl+C leave the session live (resume it later) instead of ending it")
     s.set_defaults(func=cmd_stream)

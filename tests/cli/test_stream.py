@@ -15,6 +15,7 @@ stream the server keeps is byte for byte what the device wrote plus the server's
 from __future__ import annotations
 
 import fcntl
+import json
 import os
 import pty
 import random
@@ -125,9 +126,14 @@ class Pty(BasePty):
     """The shared pty device (tests/live/pty_device.py), and a wait for the reader to take what was written."""
 
     def wait_read(self, timeout: float = 10.0) -> None:
-        """Until the reader (``throwlab stream``) has taken every byte written (the slave's input queue is empty)."""
-        wait_for(lambda: struct.unpack("i", fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0"))[0] == 0,
-                 timeout, "the reader to take the bytes written", interval=0.01)
+        """Until the reader (``throwlab stream``) has taken every byte written: the slave's input queue is
+        empty twice 50 ms apart (the kernel moves written bytes into that queue asynchronously, so one empty
+        reading can come before the last bytes arrive)."""
+        def empty() -> bool:
+            return struct.unpack("i", fcntl.ioctl(self.slave, termios.FIONREAD, b"\0\0\0\0"))[0] == 0
+
+        wait_for(lambda: empty() and (time.sleep(0.05) or empty()), timeout, "the reader to take the bytes written",
+                 interval=0.01)
 
 
 class Cli:
@@ -327,6 +333,15 @@ def test_bad_or_missing_token_exits_2_with_a_clear_message(live_server, coach, t
     r = subprocess.run([*CMD, *args[:2], "--athlete", "99999", "--server", live_server.url], capture_output=True,
                        text=True, timeout=60, env=_env(THROWLAB_TOKEN=coach.token))
     assert r.returncode == 2 and "404" in r.stderr and "Traceback" not in r.stderr
+    (tmp_path / "old").mkdir()
+    (tmp_path / "old" / "live_stream.txt").write_bytes(b"upper_arm,1,0.0,0,0,0,0,0,1\n")
+    r = subprocess.run([*CMD, *args, "--save", str(tmp_path / "old")], capture_output=True, text=True, timeout=60,
+                       env=_env(THROWLAB_TOKEN=coach.token))
+    assert r.returncode == 2 and "already holds a live_stream.txt" in r.stderr and "--resume" in r.stderr
+    (tmp_path / "file").write_text("x")
+    r = subprocess.run([*CMD, *args, "--save", str(tmp_path / "file")], capture_output=True, text=True, timeout=60,
+                       env=_env(THROWLAB_TOKEN=coach.token))
+    assert r.returncode == 2 and "not a folder" in r.stderr
     assert coach.ok("GET", "/live")["items"] == before  # nothing was created
 
 
@@ -345,8 +360,9 @@ def test_stream_through_a_server_restart_and_an_unplug(live_server, coach, tmp_p
     inject = {i: garbage[k % len(garbage)] for k, i in enumerate(spots)}
 
     link = tmp_path / "ttyIMU"
+    copy = tmp_path / "copy"
     cli = Cli(["--serial", str(link), "--athlete", str(coach.athlete_id), "--server", live_server.url,
-               "--ball-mass", "0"], _env(THROWLAB_TOKEN=coach.token))
+               "--ball-mass", "0.145", "--save", str(copy)], _env(THROWLAB_TOKEN=coach.token))
     device = Device(rec, link, inject, unplug_at_s, 0.4,
                     reconnected=lambda: cli.wait_line(cli.err, "device connected:", 2) or True)
     try:
@@ -365,7 +381,7 @@ def test_stream_through_a_server_restart_and_an_unplug(live_server, coach, tmp_p
         keep = np.ones(rec.upper_arm.n_samples, dtype=bool)
         keep[[i // 2 for i in device.lost]] = False
         bundle = tmp_path / "same.zip"
-        write_bundle(bundle, ArmRecording(_keep(rec.upper_arm, keep), _keep(rec.forearm, keep)))
+        write_bundle(bundle, ArmRecording(_keep(rec.upper_arm, keep), _keep(rec.forearm, keep)), ball_mass_kg=0.145)
         up = coach.upload_zip(coach.athlete_id, bundle.read_bytes())
         assert up.status_code == 202, up.text
         assert coach.wait_job(up.json()["job"]["id"])["status"] == "done"
@@ -409,6 +425,17 @@ def test_stream_through_a_server_restart_and_an_unplug(live_server, coach, tmp_p
     stored = coach.get(f"/sessions/{sid}/files/live_stream.txt")
     assert stored.status_code == 200
     assert stored.content == bytes(device.before) + DEVICE_MARKER + bytes(device.after) + DEVICE_MARKER
+    # the local copy (--save) is the same stream, and a bundle the offline analysis gives the same throws from
+    assert (copy / "live_stream.txt").read_bytes() == stored.content
+    assert f"keeping a local copy in {copy}/" in err
+    offline = subprocess.run([sys.executable, "-m", "throwlab", "analyze", str(copy), "--quiet", "--json",
+                              str(tmp_path / "offline.json")], capture_output=True, text=True, timeout=120, env=_env())
+    assert offline.returncode == 0, offline.stderr
+    doc = json.loads((tmp_path / "offline.json").read_text())
+    assert len(doc["throws"]) == 2
+    for th in doc["throws"]:
+        got = th["kinetics"]["peaks"]["elbow_varus_torque_nm"]["value"]
+        assert got == pytest.approx(final[th["index"]]["peak_elbow_varus_torque_nm"], rel=1e-6)
 
     # bad lines: counted by the server, reported by the command with examples; lost samples counted
     stats = live["stats"]
@@ -472,8 +499,8 @@ def test_status_line_on_a_terminal_then_no_end_and_resume(live_server, coach, tm
     assert f"session {sid} stays live; resume it with --resume {sid}" in out1
     assert coach.ok("GET", f"/live/{sid}")["state"] == "idle"
 
-    cli = Cli(["--serial", str(link), "--server", live_server.url, "--resume", str(sid)],
-              _env(THROWLAB_TOKEN=coach.token))
+    cli = Cli(["--serial", str(link), "--server", live_server.url, "--resume", str(sid), "--save",
+               str(tmp_path / "copy")], _env(THROWLAB_TOKEN=coach.token))
     try:
         cli.wait_line(cli.err, "device connected:", 1)
         assert any(f"live session {sid} resumed" in line for line in cli.err)
@@ -489,3 +516,51 @@ def test_status_line_on_a_terminal_then_no_end_and_resume(live_server, coach, tm
     assert any(f"session {sid} ended; analysis job" in line for line in cli.out), cli.out
     stored = coach.get(f"/sessions/{sid}/files/live_stream.txt")
     assert stored.status_code == 200 and stored.content == expected + DEVICE_MARKER
+    # a copy kept from the resume on: the server's stream from there, and the session's body and ball mass
+    assert (tmp_path / "copy" / "live_stream.txt").read_bytes() == DEVICE_MARKER + part2 + DEVICE_MARKER
+    doc = json.loads((tmp_path / "copy" / "session.json").read_text())
+    assert doc["ball_mass_kg"] == 0.0 and doc["athlete"] == coach.ok("GET", f"/athletes/{coach.athlete_id}")["body"]
+
+
+def test_the_server_lost_for_good_leaves_every_byte_in_the_local_copy(tmp_path):
+    """The server dies and never comes back: Ctrl+C exits 1, says what the server lacks and where the whole
+    stream is kept; the local copy holds every byte the device wrote (and the stop's marker)."""
+    srv = ServerProcess(tmp_path / "server").start()
+    try:
+        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
+        team = admin.ok("POST", "/teams", 201, json={"name": "Lost"})
+        ids = make_users(admin, team["id"], "lost")
+        api = Api(srv, "lost-coach@test", PASSWORD)
+        token = api.client.headers["Authorization"].split()[1]
+        rec = simulate_session(SimulationSettings(fs_hz=FS_HZ, n_throws=0, seed=SEED)).recording
+        lines = list(recording_to_lines(rec.upper_arm, rec.forearm))
+        part1, part2 = b"".join(lines[:600]), b"".join(lines[600:1200])
+        link, copy = tmp_path / "ttyIMU", tmp_path / "copy"
+        port = Pty(link)
+        cli = Cli(["--serial", str(link), "--athlete", str(ids["athlete"]), "--server", srv.url, "--save", str(copy)],
+                  _env(THROWLAB_TOKEN=token))
+        try:
+            cli.wait_line(cli.err, "device connected:", 1)
+            sid = int(re.search(r"live session (\d+) created", "\n".join(cli.err)).group(1))
+            port.write(part1)
+            wait_for(lambda: api.ok("GET", f"/live/{sid}")["stats"]["received_bytes"] == len(part1), 20,
+                     "the server to store the first part")
+            body = api.ok("GET", f"/athletes/{ids['athlete']}")["body"]
+            srv.kill()
+            port.write(part2)
+            cli.wait_line(cli.err, "server connection lost", 1)
+            wait_for(lambda: (copy / "live_stream.txt").stat().st_size == len(part1) + len(part2), 20,
+                     "the command to read the second part")
+            cli.proc.send_signal(signal.SIGINT)
+            code = cli.finish(timeout=90)
+        finally:
+            cli.kill()
+            port.unplug()
+    finally:
+        srv.stop()
+    err = "\n".join(cli.err)
+    assert code == 1, err
+    assert "has not stored the last" in err and f"every byte is in the local copy {copy}/" in err
+    assert f"throwlab analyze {copy}" in err and "Traceback" not in err
+    assert (copy / "live_stream.txt").read_bytes() == part1 + part2 + DEVICE_MARKER
+    assert json.loads((copy / "session.json").read_text()) == {"athlete": body, "ball_mass_kg": 0.0}

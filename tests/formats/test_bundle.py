@@ -415,6 +415,10 @@ def test_write_bundle_files_and_refusals(tmp_path, h):
         write_bundle(tmp_path / "w3", arm, Athlete(), extra_files={"session.json": "{}"})
     with pytest.raises(ValueError, match="could not be loaded back"):
         write_bundle(tmp_path / "w4", arm, Athlete(body_mass_kg=400.0))
+    write_bundle(tmp_path / "w5", arm, ball_mass_kg=0.145)  # a ball without an athlete is not dropped
+    b = load_bundle(tmp_path / "w5")
+    assert b.ball_mass_kg == 0.145
+    assert_same_athlete(b.athlete, Athlete())
 
 
 def test_write_bundle_session_json_content(tmp_path, h):

@@ -862,7 +862,7 @@ class LiveHub:
         return {"session": SessionPublic.of(row).model_dump(mode="json"), "state": run.state,
                 "source": run.source, "device": run.device, "device_detail": run.device_detail,
                 "analysis": analysis, "throws": run.n_throws, "last_error": errors[0] if errors else None,
-                "alignment": run.analyzer.alignment,
+                "alignment": run.analyzer.alignment, "ball_mass_kg": float(run.inputs.ball_mass_kg),
                 "stats": stats_dict(run.stats, run.received_bytes, run.t_last_s)}
 
     def _describe_row(self, row: Any) -> dict:
@@ -878,7 +878,8 @@ class LiveHub:
                     "paused: the online analysis resumes when a source attaches")
         return {"session": SessionPublic.of(row).model_dump(mode="json"), "state": state, "source": None,
                 "device": None, "device_detail": None, "analysis": analysis, "throws": int(row["n_throws"]),
-                "last_error": None, "alignment": None, "stats": stats}
+                "last_error": None, "alignment": None, "ball_mass_kg": float(row["live_ball_mass_kg"] or 0.0),
+                "stats": stats}
 
     # -------------------------------------------------------------------------------------------- runs
 

@@ -513,6 +513,7 @@ class LiveSession(BaseModel):
     last_error: str | None
     alignment: dict | None = Field(None, description="the output contract's alignment object once the alignment "
                                                      "trial (or the setup's) is known")
+    ball_mass_kg: float = Field(0.0, description="the ball mass the session is analysed with, kg")
     stats: LiveStats
 
 

@@ -476,7 +476,7 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athl
             overwritten, others left alone).
         recording: written as ``upper_arm.csv`` and ``forearm.csv`` (see ``format_xio_csv``).
         athlete: written as ``session.json`` (``{"athlete": athlete_to_json(athlete)}``) when given.
-        ball_mass_kg: written into ``session.json`` beside the athlete when > 0.
+        ball_mass_kg: written into ``session.json`` (beside the athlete, or alone) when > 0.
         extra_files: further files by name inside the bundle (POSIX relative paths); str is written as
             UTF-8. May hold ``session.json`` only when ``athlete`` is None.
 
@@ -497,6 +497,8 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athl
             raise ValueError(f"this athlete could not be loaded back: {exc}") from None
         doc = {"athlete": obj, **({"ball_mass_kg": ball_mass_kg} if ball_mass_kg > 0 else {})}
         files[SESSION_FILE] = (json.dumps(doc, indent=2) + "\n").encode("utf-8")
+    elif ball_mass_kg > 0:  # the reader's default athlete, this ball
+        files[SESSION_FILE] = (json.dumps({"ball_mass_kg": ball_mass_kg}, indent=2) + "\n").encode("utf-8")
     for name, content in (extra_files or {}).items():
         pure = PurePosixPath(name)
         if not name or pure.is_absolute() or ".." in pure.parts or "\\" in name:
