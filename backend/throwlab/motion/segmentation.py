@@ -19,6 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
+from ._rows import row_norm, row_sum
 from .errors import AnalysisError
 from .recording import STANDARD_GRAVITY_MPS2, ArmRecording, ImuRecording
 
@@ -87,7 +88,7 @@ def _moving_dev(x: np.ndarray, w: int) -> np.ndarray:
     """(N,) root of the summed per-axis moving variance of (N, 3) ``x`` over a centred window of ``w``."""
     m = uniform_filter1d(x, w, axis=0, mode="nearest")
     m2 = uniform_filter1d(x * x, w, axis=0, mode="nearest")
-    return np.sqrt(np.maximum(m2 - m * m, 0.0).sum(axis=1))
+    return np.sqrt(row_sum(np.maximum(m2 - m * m, 0.0)))
 
 
 def _runs(mask: np.ndarray) -> list[Window]:
@@ -118,7 +119,7 @@ def still_mask(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, flo
     if quiet.any():  # a slow steady turn has little spread: also require the rate to be near the bias
         for imu in imus:
             bias = np.median(imu.gyr_rps[quiet], axis=0)
-            rate = uniform_filter1d(np.linalg.norm(imu.gyr_rps - bias, axis=1), w, mode="nearest") / DEG
+            rate = uniform_filter1d(row_norm(imu.gyr_rps - bias), w, mode="nearest") / DEG
             mask &= rate < g_thr
     return mask, float(g_thr), float(a_thr)
 
@@ -210,7 +211,7 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
     for a, b in zip(stills[back:-1], stills[back + 1:]):
         seg = slice(a.i1, b.i0)
         bias = w_fa[a.i0:a.i1].mean(axis=0)
-        cands.append((a, b, float(np.linalg.norm(w_fa[seg] - bias, axis=1).max() / DEG)))
+        cands.append((a, b, float(row_norm(w_fa[seg] - bias).max() / DEG)))
     top = max([c[2] for c in cands] + [top_peak_dps])
     thr = max(settings.throw_min_peak_dps, settings.throw_relative_peak * top)
     for a, b, peak in cands:
