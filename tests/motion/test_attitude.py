@@ -70,3 +70,15 @@ def test_quaternion_product_equals_scipy_composition(seed):
     a, b = Rotation.random(7, random_state=seed), Rotation.random(7, random_state=seed + 1)
     ours = Rotation.from_quat(quat_multiply_xyzw(a.as_quat(), b.as_quat()))
     assert ((a * b).inv() * ours).magnitude().max() < 1e-12
+
+
+def test_strapdown_of_two_imus_in_one_call_is_each_on_its_own():
+    """The pipeline integrates both IMUs in one call (one spline, one scan): each equals its own call."""
+    rng = np.random.default_rng(8)
+    t = np.cumsum(rng.uniform(0.8e-3, 1.2e-3, 700))
+    w = rng.standard_normal((700, 2, 3)) * [[3.0], [20.0]]
+    R0 = Rotation.random(2, random_state=3).as_matrix()
+    both = strapdown(t, w, R0)
+    assert both.shape == (700, 2, 3, 3)
+    for k in range(2):
+        np.testing.assert_allclose(both[:, k], strapdown(t, w[:, k], R0[k]), rtol=0, atol=1e-13)

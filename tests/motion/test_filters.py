@@ -119,6 +119,21 @@ def test_lowpass_is_filtfilt_of_the_table_10_filter(cutoff):
     np.testing.assert_allclose(lowpass(x, cutoff), ref, rtol=0, atol=1e-9 * 300.0)
 
 
+@pytest.mark.parametrize("order", [1, 2, 3, 4, 5])
+@pytest.mark.parametrize("cutoff", [0.05, 0.2, 0.5, 0.9])
+def test_lowpass_is_scipys_sosfiltfilt(order, cutoff):
+    """The cached-design fast path is scipy's sosfiltfilt (same padding), for 1-D and 2-D input."""
+    from scipy.signal import butter, sosfiltfilt
+
+    x = np.random.default_rng(order).standard_normal((400, 3)) * [1.0, 50.0, 1e-3]
+    sos = butter(order, cutoff, output="sos")
+    pad = 3 * (order + 1)
+    np.testing.assert_allclose(lowpass(x, cutoff, order=order), sosfiltfilt(sos, x, axis=0, padlen=pad),
+                               rtol=1e-12, atol=1e-12 * 50.0)
+    np.testing.assert_allclose(lowpass(x[:, 1], cutoff, order=order), sosfiltfilt(sos, x[:, 1], padlen=pad),
+                               rtol=1e-12, atol=1e-12 * 50.0)
+
+
 # --------------------------------------------------------------------------------------------------------------
 # 1. Analytically known responses
 # --------------------------------------------------------------------------------------------------------------
