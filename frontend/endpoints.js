@@ -32,7 +32,14 @@ export const ENDPOINTS = {
   teams: (api) => all(api, "/teams"),
   saveRule: (api, teamId, limitNm, pct) => api.patch(`${V1}/teams/${teamId}`, { varus_limit_nm: limitNm, varus_baseline_pct: pct }),
   // live sessions (docs/live_api.md)
-  liveCreate: (api, athleteId) => api.post(`${V1}/live`, athleteId ? { athlete_id: Number(athleteId) } : {}),
+  liveCreate: (api, athleteId, { setupId = null, ballMassKg = null } = {}) => api.post(`${V1}/live`, {
+    ...(athleteId ? { athlete_id: Number(athleteId) } : {}),
+    ...(setupId ? { setup_id: Number(setupId) } : {}),
+    ...(ballMassKg ? { ball_mass_kg: Number(ballMassKg) } : {}),
+  }),
+  // an athlete's sensor setups of one day (YYYY-MM-DD, the server's UTC date) and the sensors they name
+  setupsOf: (api, athleteId, day) => all(api, "/setups", { athlete_id: athleteId, date: day }),
+  sensors: (api) => all(api, "/sensors"),
   liveList: async (api) => (await api.get(`${V1}/live`)).items,
   live: (api, id) => api.get(`${V1}/live/${id}`),
   liveEnd: (api, id) => api.post(`${V1}/live/${id}/end`, {}),

@@ -29,6 +29,53 @@ function trend(el, throws, key, title, unit, color, ctx) {
   });
 }
 
+// "Go live": choose the sensor setup of the day (its sensors' calibrations, and its alignment when the stream
+// has no alignment trial of its own) and the ball, then start. Today's newest setup is preselected.
+async function goLiveForm(box, athleteId, button, ctx) {
+  button.disabled = true;
+  const today = new Date().toISOString().slice(0, 10);  // the server compares setups with the UTC date
+  let setups = [], sensors = [];
+  try {
+    [setups, sensors] = await Promise.all([ENDPOINTS.setupsOf(api, athleteId, today), ENDPOINTS.sensors(api).catch(() => [])]);
+  } catch (e) {
+    setups = [];
+  }
+  setups.sort((a, b) => (a.created_at < b.created_at ? 1 : -1));
+  const serial = Object.fromEntries(sensors.map((s) => [s.id, s.serial]));
+  const sensorName = (sid) => (sid == null ? "—" : esc(serial[sid] || `sensor ${sid}`));
+  const option = (s) => `<option value="${s.id}">Setup ${s.id}: upper arm ${sensorName(s.upper_arm_sensor_id)}, forearm ${sensorName(s.forearm_sensor_id)}${s.alignment ? " · alignment known" : ""}</option>`;
+  box.innerHTML = `<form id="golive-form" class="card" novalidate>
+      <h2 style="margin-top:0">Start a live session</h2>
+      <p><label>Sensor setup of today <select id="golive-setup">
+        ${setups.map(option).join("")}
+        <option value="">none: the session starts with its own alignment trial</option></select></label></p>
+      <p class="small muted">A setup's sensor calibrations are applied to the stream; its alignment is used only if the
+        session has no alignment trial of its own.</p>
+      <p><label>Ball mass <input id="golive-ball" type="number" min="0" max="1" step="0.001" placeholder="none" style="width:7em"> kg</label>
+        <span class="small muted">held until release: a baseball 0.145, a softball 0.18; empty for none</span></p>
+      <p><button id="golive-start" type="submit">Start</button> <button id="golive-cancel" type="button" class="secondary">Cancel</button></p>
+      <div id="golive-err"></div></form>`;
+  const form = box.querySelector("#golive-form");
+  box.querySelector("#golive-cancel").addEventListener("click", () => { box.innerHTML = ""; button.disabled = false; });
+  form.addEventListener("submit", async (ev) => {
+    ev.preventDefault();
+    const start = box.querySelector("#golive-start");
+    const ball = box.querySelector("#golive-ball").value.trim();
+    if (ball && !(Number(ball) >= 0 && Number(ball) <= 1)) {
+      box.querySelector("#golive-err").innerHTML = `<div class="error">The ball mass is in kilograms, from 0 to 1 (a baseball: 0.145).</div>`;
+      return;
+    }
+    start.disabled = true;
+    try {
+      const live = await ENDPOINTS.liveCreate(api, athleteId, { setupId: box.querySelector("#golive-setup").value || null, ballMassKg: ball || null });
+      ctx.go(`#/live/${live.session.id}`);
+    } catch (e) {
+      box.querySelector("#golive-err").innerHTML = `<div class="error">Could not start a live session: ${esc(e.message)}</div>`;
+      start.disabled = false;
+    }
+  });
+}
+
 export async function render(main, [id], ctx) {
   const [athlete, sessions, throws] = await Promise.all([ENDPOINTS.athlete(api, id), ENDPOINTS.athleteSessions(api, id), ENDPOINTS.athleteThrows(api, id)]);
   throws.sort((a, b) => (when(a) < when(b) ? -1 : 1));
@@ -39,18 +86,18 @@ export async function render(main, [id], ctx) {
   main.innerHTML = `
     <h1>${esc(athlete.name)} <span class="muted small">${esc(athlete.handedness)}-handed · ${num(athlete.body_mass_kg, 0)} kg</span>
       ${canGoLive(ctx.state.user) ? `<button id="golive" type="button" title="Record a session now and watch the throws arrive">Go live</button>` : ""}</h1>
-    <div id="golive-err"></div>
+    <div id="golive-box"></div>
     <div class="kpis">
       <div class="kpi"><div class="v">${throws.length}</div><div class="l">throws analysed</div></div>
       <div class="kpi"><div class="v">${num(last && last.peak_elbow_varus_torque_nm, 1)}</div><div class="l">latest peak varus N·m</div></div>
-      <div class="kpi"><div class="v">${num(Math.max(...throws.map((t) => t.peak_elbow_varus_torque_nm || 0)), 1)}</div><div class="l">highest peak varus N·m</div></div>
+      <div class="kpi"><div class="v">${num(throws.length ? Math.max(...throws.map((t) => t.peak_elbow_varus_torque_nm || 0)) : null, 1)}</div><div class="l">highest peak varus N·m</div></div>
       <div class="kpi"><div class="v">${throws.filter((t) => t.flagged).length}</div><div class="l">flagged throws</div></div>
     </div>
-    <div class="card"><div id="c-varus" class="chart"></div></div>
+    ${throws.length ? `<div class="card"><div id="c-varus" class="chart"></div></div>
     <div class="grid2">
       <div class="card"><div id="c-ir" class="chart"></div></div>
       <div class="card"><div id="c-ext" class="chart"></div></div>
-    </div>
+    </div>` : `<div class="card muted" id="no-throws">No throws analysed yet: upload a session or go live, and the trends of peak elbow varus torque, internal-rotation and elbow-extension velocity appear here.</div>`}
     <h2>Sessions</h2>
     <div class="card"><table>
       <thead><tr><th>Date</th><th>Source</th><th class="num">Throws</th><th>Status</th><th class="num">Peak varus N·m</th></tr></thead>
@@ -60,16 +107,7 @@ export async function render(main, [id], ctx) {
       </tbody></table></div>`;
   main.querySelectorAll("tr.link").forEach((tr) => tr.addEventListener("click", () => ctx.go(tr.dataset.href)));
   const go = main.querySelector("#golive");
-  if (go) go.addEventListener("click", async () => {
-    go.disabled = true;
-    try {
-      const live = await ENDPOINTS.liveCreate(api, id);
-      ctx.go(`#/live/${live.session.id}`);
-    } catch (e) {
-      main.querySelector("#golive-err").innerHTML = `<div class="error">Could not start a live session: ${esc(e.message)}</div>`;
-      go.disabled = false;
-    }
-  });
+  if (go) go.addEventListener("click", () => goLiveForm(main.querySelector("#golive-box"), id, go, ctx));
   if (throws.length) {
     trend(main.querySelector("#c-varus"), throws, "peak_elbow_varus_torque_nm", "Peak elbow varus torque per throw", "N·m", COLORS.elbow, ctx);
     trend(main.querySelector("#c-ir"), throws, "peak_ir_velocity_dps", "Peak internal-rotation velocity", "°/s", COLORS.ir, ctx);

@@ -11,6 +11,7 @@ import json
 import re
 import threading
 import time
+from datetime import datetime, timezone
 
 import httpx
 import numpy as np
@@ -41,7 +42,7 @@ def people(server):
     admin = Api(server, ADMIN_EMAIL, ADMIN_PASSWORD)
     a = admin.ok("POST", "/teams", 201, json={"name": "Bullpen A"})["id"]
     b = admin.ok("POST", "/teams", 201, json={"name": "Bullpen B"})["id"]
-    return {"A": make_users(admin, a, "a"), "B": make_users(admin, b, "b")}
+    return {"A": {**make_users(admin, a, "a"), "team_id": a}, "B": {**make_users(admin, b, "b"), "team_id": b}}
 
 
 @pytest.fixture(scope="module")
@@ -162,11 +163,30 @@ def _non_blank(png: bytes) -> float:
 
 def test_a_coach_watches_throws_and_the_moving_arm_arrive_live(browser, server, people, device_lines, shots):
     a = people["A"]
+    coach = Api(server, "a-coach@test", PASSWORD)
+    sensor = coach.ok("POST", "/sensors", 201, json={"team_id": a["team_id"], "serial": "IMU-UA-7"})
+    today = datetime.now(timezone.utc).date().isoformat()
+    setup = coach.ok("POST", "/setups", 201, json={"athlete_id": a["athlete"], "date": today,
+                                                   "upper_arm_sensor_id": sensor["id"]})
     page = login(browser, server, "a-coach@test")
     page.goto(f"{server.url}/#/athletes/{a['athlete']}")
+    page.wait_for_selector("#no-throws")  # nothing analysed yet: said so, no empty charts, no "-Infinity"
+    assert "Infinity" not in page.inner_text(".kpis")
+    # "Go live" asks for the setup of the day (today's preselected, named by its sensors) and the ball
     page.click("#golive")
+    page.wait_for_selector("#golive-form")
+    assert page.input_value("#golive-setup") == str(setup["id"])
+    assert "IMU-UA-7" in page.inner_text("#golive-setup")
+    page.screenshot(path=shots / "go_live_form.png")
+    page.fill("#golive-ball", "3")
+    page.click("#golive-start")
+    page.wait_for_selector("#golive-err .error:has-text('kilograms')")
+    page.fill("#golive-ball", "0.145")
+    page.click("#golive-start")
     page.wait_for_url(re.compile(r".*#/live/\d+$"))
     sid = int(re.search(r"#/live/(\d+)$", page.url).group(1))
+    created = coach.ok("GET", f"/live/{sid}")
+    assert created["session"]["setup_id"] == setup["id"] and created["ball_mass_kg"] == 0.145
     page.wait_for_selector("#state-title:has-text('Waiting for the sensors')")
     assert "No throws yet" in page.inner_text("#throws")
     page.evaluate("window.__same_page = true")          # a reload would drop it
