@@ -15,7 +15,9 @@ How it is built:
   server's byte offsets of the session's raw stream file — including the comment line the server appends
   when told that the device disconnected (:data:`DEVICE_MARKER`). The websocket's ``hello`` says how many
   bytes the server holds (``received_bytes``); the outbox resends from exactly there after any break, so no
-  byte is sent twice or left out. ``stats`` messages acknowledge durable bytes and trim the outbox.
+  byte is sent twice or left out. ``stats`` messages acknowledge durable bytes and trim the outbox. With a
+  local copy (``--save``, :class:`LocalCopy`) the outbox keeps at most ``max_memory_bytes`` in memory and
+  reads older unacknowledged bytes back from the copy, so a long server outage costs disk, not memory.
 - The event loop owns one websocket at a time and reconnects with exponential backoff (0.25 s … 5 s).
   Frames end at line boundaries (a line is split only when a single line is longer than a frame).
 
@@ -37,6 +39,7 @@ import argparse
 import os
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 #: What the server appends to the raw stream when the client reports ``{"type": "device", "state":
@@ -69,7 +72,9 @@ POST /api/v1/auth/tokens while logged in; it is shown only once:
 
 local copy: with --save DIR the stream is also kept on this machine, as a session bundle (DIR/live_stream.txt,
 exactly the server's stream file; DIR/session.json, the athlete's body and the ball mass). If the server is
-lost for good: throwlab analyze DIR, or upload DIR's two files on the athlete's page.
+lost for good: throwlab analyze DIR, or upload DIR's two files on the athlete's page. While the server is
+away, what it has not stored is held in memory (about 12 MB a minute at 1 kHz) — with --save at most 32 MB
+of it, the newest; the rest is read back from DIR when the server returns.
 
 exit codes: 0 ended (or left live with --no-end) with every byte stored; 1 bytes left unstored, or the
 session was ended elsewhere; 2 bad options, token, athlete or session, or the server unreachable at start.
@@ -96,8 +101,9 @@ class _Item:
 
     offset: int                   # server offset of its first byte
     size: int                     # bytes it takes in the server's stream
-    data: bytes | None = None     # protocol bytes (binary frames)
+    data: bytes | None = None     # protocol bytes (binary frames); None when spilled (read back from fpos)
     control: dict | None = None   # a device message (text frame)
+    fpos: int | None = None       # where the bytes are in the local copy (``--save``), if they are
 
 
 class Outbox:
@@ -109,6 +115,10 @@ class Outbox:
 
     Args:
         acked: the server's stream size when the outbox starts (the first ``hello``'s ``received_bytes``).
+        read_back: ``(fpos, size) -> bytes`` from the local copy (``--save``); with it, protocol bytes held
+            beyond ``max_memory_bytes`` are dropped from memory, oldest first, and read back when (re)sent —
+            so a long server outage costs disk, not memory. Without it everything unacknowledged is held.
+        max_memory_bytes: see ``read_back``.
 
     Attributes:
         acked: offset up to which the server has acknowledged durable storage.
@@ -116,10 +126,14 @@ class Outbox:
         warnings: things that went wrong in the bookkeeping (e.g. the server lost acknowledged bytes).
     """
 
-    def __init__(self, acked: int) -> None:
+    def __init__(self, acked: int, read_back: Callable[[int, int], bytes] | None = None,
+                 max_memory_bytes: int = 32 << 20) -> None:
         self.acked = acked
         self.end = acked
         self.warnings: list[str] = []
+        self.memory_bytes = 0  # protocol bytes held in memory
+        self._read_back, self._max_memory = read_back, max_memory_bytes
+        self._spilled = 0      # items before this index (from _head) hold no bytes in memory
         self._items: list[_Item | None] = []
         self._head = 0    # index of the first kept item (those before it are acknowledged, released)
         self._next = 0    # index of the first item not completely sent on this connection
@@ -136,11 +150,31 @@ class Outbox:
     def has_unsent(self) -> bool:
         return self._next < len(self._items)
 
-    def add_data(self, data: bytes) -> None:
-        """Queue protocol bytes (verbatim)."""
+    def add_data(self, data: bytes, fpos: int | None = None) -> None:
+        """Queue protocol bytes (verbatim); ``fpos``: where they start in the local copy, if kept there."""
         if data:
-            self._items.append(_Item(self.end, len(data), data=bytes(data)))
+            self._items.append(_Item(self.end, len(data), data=bytes(data), fpos=fpos))
             self.end += len(data)
+            self.memory_bytes += len(data)
+            if self._read_back is not None and self.memory_bytes > self._max_memory:
+                self._spill(self._max_memory // 2)
+
+    def _spill(self, target: int) -> None:
+        """Drop the oldest kept bytes that the local copy holds until at most ``target`` are in memory."""
+        items = self._items
+        i = max(self._head, self._spilled)
+        while self.memory_bytes > target and i < len(items):
+            it = items[i]
+            if it.data is not None and it.fpos is not None:
+                self.memory_bytes -= len(it.data)
+                it.data = None
+            i += 1
+        self._spilled = i
+
+    def _bytes(self, it: _Item, start: int, size: int) -> bytes | memoryview:
+        if it.data is not None:
+            return memoryview(it.data)[start:start + size]
+        return self._read_back(it.fpos + start, size)
 
     def add_device(self, state: str, detail: str) -> None:
         """Queue a device message (``state`` ``"connected"`` or ``"disconnected"``)."""
@@ -160,6 +194,8 @@ class Outbox:
         while self._head < self._next:
             it = items[self._head]
             if it.offset + it.size <= received:
+                if it.data is not None:
+                    self.memory_bytes -= len(it.data)
                 items[self._head] = None  # released
                 self._head += 1
             else:
@@ -167,6 +203,7 @@ class Outbox:
         if self._head > 1024 and self._head * 2 > len(items):
             del items[:self._head]
             self._next -= self._head
+            self._spilled = max(0, self._spilled - self._head)
             self._head = 0
 
     def rewind(self, received: int) -> int:
@@ -218,7 +255,7 @@ class Outbox:
                 self._next += 1
                 continue
             start = self._pos - it.offset
-            piece = memoryview(it.data)[start:start + (max_total - total)]
+            piece = self._bytes(it, start, min(it.size - start, max_total - total))
             buf += piece
             total += len(piece)
             self._pos += len(piece)
@@ -241,7 +278,8 @@ class LocalCopy:
 
     ``DIR/live_stream.txt`` gets every byte appended as read (markers included), fsynced at most every
     ``sync_s`` seconds and at :meth:`close`; ``DIR/session.json`` is written once (atomically). A folder that
-    already holds a stream is appended to (``--resume`` into the same folder continues it).
+    already holds a stream is appended to (``--resume`` into the same folder continues it). The
+    :class:`Outbox` reads bytes it dropped from memory back from here (:meth:`read`).
     """
 
     STREAM = "live_stream.txt"
@@ -258,23 +296,35 @@ class LocalCopy:
         tmp.write_text(json.dumps(session_doc, indent=1) + "\n", encoding="utf-8")
         os.replace(tmp, self.session)
         self._fd = os.open(self.stream, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self._rfd = os.open(self.stream, os.O_RDONLY)
+        self.size = os.fstat(self._fd).st_size
         self._sync_s = sync_s
         self._synced = time.monotonic()
-        self.bytes_written = 0
 
-    def append(self, data: bytes) -> None:
+    def append(self, data: bytes) -> int:
+        """Append ``data``; returns where it starts in the file."""
+        at = self.size
         view = memoryview(data)
         while view:
             view = view[os.write(self._fd, view):]
-        self.bytes_written += len(data)
+        self.size += len(data)
         if time.monotonic() - self._synced >= self._sync_s:
             os.fsync(self._fd)
             self._synced = time.monotonic()
+        return at
+
+    def read(self, fpos: int, size: int) -> bytes:
+        """``size`` bytes from ``fpos`` (what :meth:`append` wrote there)."""
+        out = os.pread(self._rfd, size, fpos)
+        if len(out) != size:
+            raise OSError(f"the local copy {self.stream} is shorter than what was written to it")
+        return out
 
     def close(self) -> None:
         if self._fd >= 0:
             os.fsync(self._fd)
             os.close(self._fd)
+            os.close(self._rfd)
             self._fd = -1
 
 
@@ -354,6 +404,8 @@ class StreamSettings:
         status_every_s: status line refresh period (terminal only), s.
         save_dir: where to keep the local copy (``live_stream.txt`` + ``session.json``); None: none.
         save_sync_s: how often the local copy is fsynced, s.
+        max_memory_bytes: with a local copy, unacknowledged bytes held in memory beyond this are read back from
+            the copy when sent (a long server outage costs disk, not memory); without one all are held.
     """
 
     port: str
@@ -372,6 +424,7 @@ class StreamSettings:
     status_every_s: float = 0.25
     save_dir: str | None = None
     save_sync_s: float = 1.0
+    max_memory_bytes: int = 32 << 20
 
     @property
     def ws_url(self) -> str:
@@ -464,9 +517,10 @@ class Streamer:
     def _on_batch(self, raw: bytes, malformed, stats) -> None:
         self.local_stats = stats
         if raw:
-            self.outbox.add_data(raw)
             if self._copy is not None:
-                self._copy.append(raw)
+                self.outbox.add_data(raw, self._copy.append(raw))
+            else:
+                self.outbox.add_data(raw)
             self._wake.set()
         for m in malformed:
             n = self._shown_examples.get(m.reason, 0)
@@ -783,7 +837,6 @@ class Streamer:
                 print(f"session {self.session_id} stays live; resume it with --resume {self.session_id}")
                 return 1
             self.server_state = "connected"
-            self.outbox = Outbox(received)
             if self.s.save_dir is not None:
                 try:
                     self._copy = await self._open_copy(client, live)
@@ -791,6 +844,8 @@ class Streamer:
                     await ws.close()
                     print(f"session {self.session_id} stays live; resume it with --resume {self.session_id}")
                     return _fail(f"--save {self.s.save_dir}: {exc}")
+            self.outbox = Outbox(received, read_back=None if self._copy is None else self._copy.read,
+                                 max_memory_bytes=self.s.max_memory_bytes)
             if self.s.resume is not None:  # a line the previous stream left unfinished is cut off here
                 self._add_disconnected("throwlab stream resumes the session")
                 self._wake.set()

@@ -62,11 +62,15 @@ def _server_apply(frames, stored: bytearray, frame_ends: list[int]) -> None:
         frame_ends.append(len(stored))
 
 
+@pytest.mark.parametrize("spill", [False, True], ids=["in memory", "spilled to the local copy"])
 @pytest.mark.parametrize("seed", range(40))
-def test_outbox_resends_exactly_what_the_server_lost(seed):
+def test_outbox_resends_exactly_what_the_server_lost(seed, spill):
+    """…also when it holds at most ~700 bytes in memory and reads the rest back from the local copy."""
     rng = random.Random(seed)
     lines = [f"upper_arm,{i},{i / 1000:.6f},1,2,3,4,5,6\n".encode() for i in range(3000)]
-    outbox = Outbox(acked=0)
+    copy = bytearray()  # the local copy (--save): data and markers, as LocalCopy writes them
+    outbox = Outbox(acked=0, read_back=(lambda p, n: bytes(copy[p:p + n])) if spill else None, max_memory_bytes=700)
+    most = 0
     expected = bytearray()       # the stream as the server must end up holding it
     stored = bytearray()         # the server's file
     frame_ends = [0]             # file lengths after each frame (a crash keeps a whole number of frames)
@@ -79,12 +83,15 @@ def test_outbox_resends_exactly_what_the_server_lost(seed):
             i += n
             if rng.random() < 0.05:
                 chunk = chunk[:rng.randint(1, len(chunk) - 1)]
-            outbox.add_data(chunk)
+            outbox.add_data(chunk, len(copy))
+            copy += chunk
             expected += chunk
+            most = max(most, outbox.memory_bytes - len(chunk))
         elif r < 0.56:  # the device goes or comes back
             state = rng.choice(["connected", "disconnected"])
             outbox.add_device(state, "test")
             expected += DEVICE_MARKER[:marker_size(state)]
+            copy += DEVICE_MARKER[:marker_size(state)]
         elif r < 0.85:  # the sender runs
             _server_apply(outbox.take(max_frame=rng.choice([64, 512, 4096]), max_total=rng.choice([300, 1 << 22])),
                           stored, frame_ends)
@@ -101,6 +108,10 @@ def test_outbox_resends_exactly_what_the_server_lost(seed):
     _server_apply(outbox.take(4096), stored, frame_ends)
     assert bytes(stored) == bytes(expected)
     assert not outbox.warnings
+    if spill:  # bounded: what one add brings on top of the cap
+        assert most <= 700
+    else:
+        assert most > 700  # (the scenario does hold more than the cap unacknowledged)
 
 
 def test_outbox_frames_end_at_line_ends():
