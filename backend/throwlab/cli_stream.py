@@ -298,16 +298,19 @@ class LocalCopy:
         self._fd = os.open(self.stream, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         self._rfd = os.open(self.stream, os.O_RDONLY)
         self.size = os.fstat(self._fd).st_size
+        self.failed: str | None = None  # why appending stopped (the file stays readable)
         self._sync_s = sync_s
         self._synced = time.monotonic()
 
     def append(self, data: bytes) -> int:
-        """Append ``data``; returns where it starts in the file."""
+        """Append ``data``; returns where it starts in the file. On OSError (a full disk) the file may hold
+        part of ``data`` — later bytes are not appended (see ``Streamer._keep``)."""
         at = self.size
         view = memoryview(data)
         while view:
-            view = view[os.write(self._fd, view):]
-        self.size += len(data)
+            n = os.write(self._fd, view)
+            view = view[n:]
+            self.size += n
         if time.monotonic() - self._synced >= self._sync_s:
             os.fsync(self._fd)
             self._synced = time.monotonic()
@@ -322,7 +325,10 @@ class LocalCopy:
 
     def close(self) -> None:
         if self._fd >= 0:
-            os.fsync(self._fd)
+            try:
+                os.fsync(self._fd)
+            except OSError:
+                pass
             os.close(self._fd)
             os.close(self._rfd)
             self._fd = -1
@@ -517,10 +523,7 @@ class Streamer:
     def _on_batch(self, raw: bytes, malformed, stats) -> None:
         self.local_stats = stats
         if raw:
-            if self._copy is not None:
-                self.outbox.add_data(raw, self._copy.append(raw))
-            else:
-                self.outbox.add_data(raw)
+            self.outbox.add_data(raw, self._keep(raw))
             self._wake.set()
         for m in malformed:
             n = self._shown_examples.get(m.reason, 0)
@@ -552,8 +555,21 @@ class Streamer:
     def _add_disconnected(self, detail: str) -> None:
         """Tell the server the device went away (it appends the marker; so does the local copy)."""
         self.outbox.add_device("disconnected", detail)
-        if self._copy is not None:
-            self._copy.append(DEVICE_MARKER)
+        self._keep(DEVICE_MARKER)
+
+    def _keep(self, data: bytes) -> int | None:
+        """Append to the local copy; where it starts there, or None (no copy, or it failed: the stream goes on
+        to the server, and these bytes stay in memory until it has them)."""
+        copy = self._copy
+        if copy is None or copy.failed is not None:
+            return None
+        try:
+            return copy.append(data)
+        except OSError as exc:
+            copy.failed = f"{type(exc).__name__}: {exc}"
+            self.con.err(f"throwlab: error: the local copy in {copy.folder}/ stopped ({copy.failed}); it holds the "
+                         f"stream up to here, and streaming to the server goes on")
+            return None
 
     async def _open_copy(self, client, live: dict) -> "LocalCopy":
         session = live["session"]
@@ -947,7 +963,7 @@ class Streamer:
             self._copy.close()
         if left:
             self.con.err(f"throwlab: error: the server has not stored the last {left:,d} bytes of the stream")
-            if self._copy is not None:
+            if self._copy is not None and self._copy.failed is None:
                 self.con.err(f"throwlab: every byte is in the local copy {self._copy.folder}/: analyse it with "
                              f"`throwlab analyze {self._copy.folder}` or upload its {self._copy.stream.name} and "
                              f"{self._copy.session.name} on the athlete's page")

@@ -575,3 +575,26 @@ def test_the_server_lost_for_good_leaves_every_byte_in_the_local_copy(tmp_path):
     assert f"throwlab analyze {copy}" in err and "Traceback" not in err
     assert (copy / "live_stream.txt").read_bytes() == part1 + part2 + DEVICE_MARKER
     assert json.loads((copy / "session.json").read_text()) == {"athlete": body, "ball_mass_kg": 0.0}
+
+
+def test_a_failing_local_copy_loses_nothing_for_the_server(tmp_path, capsys):
+    """The local copy's disk fills up mid-stream: the command says so once and streams on; bytes the copy
+    holds are read back from it, later ones stay in memory — the server gets every byte."""
+    import asyncio
+
+    from throwlab.cli_stream import Console, LocalCopy, StreamSettings, Streamer
+
+    streamer = Streamer(StreamSettings(port="/dev/null", server="http://127.0.0.1:1", token="t"), Console(False))
+    streamer._wake = asyncio.Event()
+    copy = streamer._copy = LocalCopy(tmp_path / "copy", {"ball_mass_kg": 0.0})
+    streamer.outbox = Outbox(acked=0, read_back=copy.read, max_memory_bytes=10)
+    streamer._on_batch(b"line 1\n", [], None)
+    os.close(copy._fd)
+    copy._fd = os.open(os.devnull, os.O_RDONLY)  # from now on every write fails (as on a full disk)
+    streamer._on_batch(b"line 2\n", [], None)
+    streamer._on_batch(b"line 3\n", [], None)
+    assert b"".join(streamer.outbox.take(4096)) == b"line 1\nline 2\nline 3\n"
+    assert (tmp_path / "copy" / "live_stream.txt").read_bytes() == b"line 1\n"
+    err = capsys.readouterr().err
+    assert err.count("the local copy in") == 1 and "streaming to the server goes on" in err
+    copy.close()
