@@ -82,3 +82,78 @@ def test_strapdown_of_two_imus_in_one_call_is_each_on_its_own():
     assert both.shape == (700, 2, 3, 3)
     for k in range(2):
         np.testing.assert_allclose(both[:, k], strapdown(t, w[:, k], R0[k]), rtol=0, atol=1e-13)
+
+
+# --- the strapdown's fast paths against the straightforward scipy versions (layer 4) -------------------------
+@pytest.mark.parametrize("n", [2, 3, 4, 5, 60, 841])
+def test_gauss_point_rates_equal_scipy_cubic_spline(n):
+    """The written-out not-a-knot spline equals CubicSpline at the two Gauss points of every interval
+    (uneven sampling, session-sized times; the only difference is the rounding of the local time)."""
+    from scipy.interpolate import CubicSpline
+
+    from throwlab.motion.attitude import _GAUSS, _gauss_rates
+
+    rng = np.random.default_rng(n)
+    t = 50.0 + np.cumsum(rng.uniform(3e-3, 5e-3, n))
+    w = rng.standard_normal((n, 2, 3)) * 20.0
+    h, w1, w2 = _gauss_rates(t, w)
+    spline, dt = CubicSpline(t, w, axis=0, bc_type="not-a-knot"), np.diff(t)
+    assert h.shape == (n - 1, 1, 1) and w1.shape == w2.shape == (n - 1, 2, 3)
+    np.testing.assert_allclose(h[:, 0, 0], dt, rtol=0, atol=0)
+    for got, c in ((w1, 0.5 - _GAUSS), (w2, 0.5 + _GAUSS)):
+        np.testing.assert_allclose(got, spline(t[:-1] + dt * c), rtol=0, atol=1e-10 * np.abs(w).max())
+
+
+def test_rotation_vector_quaternions_equal_scipy():
+    """Including zero and the small angles where scipy switches to its series."""
+    from throwlab.motion.attitude import _rotvec_quats
+
+    rng = np.random.default_rng(2)
+    theta = rng.standard_normal((400, 2, 3)) * np.logspace(-9, 0.6, 400)[:, None, None]
+    theta[0] = 0.0
+    q = _rotvec_quats(theta)
+    assert q.shape == (4, 400, 2)
+    np.testing.assert_allclose(np.moveaxis(q, 0, -1), Rotation.from_rotvec(theta).as_quat(), rtol=0, atol=1e-15)
+
+
+@settings(max_examples=30, deadline=None)
+@given(st.integers(min_value=0, max_value=10_000))
+def test_bilinear_quaternion_product_and_matrix_equal_the_plain_ones(seed):
+    """The one-matmul Hamilton product equals quat_multiply_xyzw; the matrices of unnormalised quaternions
+    equal scipy's (which normalises) and are orthonormal."""
+    from throwlab.motion.attitude import _HAMILTON, _bilinear_apply, _quat_matrices, quat_multiply_xyzw
+
+    rng = np.random.default_rng(seed)
+    a, b = rng.standard_normal((4, 9)), rng.standard_normal((4, 9)) * 3.0
+    np.testing.assert_allclose(_bilinear_apply(_HAMILTON, a, b).T, quat_multiply_xyzw(a.T, b.T), rtol=0,
+                               atol=1e-14)
+    R = _quat_matrices(a.reshape(4, 3, 3))
+    assert R.shape == (3, 3, 3, 3)
+    np.testing.assert_allclose(R, Rotation.from_quat(np.moveaxis(a, 0, -1)).as_matrix().reshape(3, 3, 3, 3),
+                               rtol=0, atol=1e-14)
+    np.testing.assert_allclose(R @ np.swapaxes(R, -1, -2), np.broadcast_to(np.eye(3), R.shape), atol=1e-14)
+
+
+def test_strapdown_equals_scipy_spline_and_rotations():
+    """The whole strapdown against the same algorithm spelled with scipy's CubicSpline and Rotation."""
+    from scipy.interpolate import CubicSpline
+
+    from throwlab.motion.attitude import _GAUSS
+
+    rng = np.random.default_rng(4)
+    t = 12.0 + np.cumsum(rng.uniform(3.5e-3, 4.5e-3, 840))
+    w = rng.standard_normal((840, 2, 3)) * [[4.0], [25.0]]
+    R0 = Rotation.random(2, random_state=5)
+    dt = np.diff(t)[:, None, None]
+    spline = CubicSpline(t, w, axis=0, bc_type="not-a-knot")
+    w1, w2 = spline(t[:-1] + dt[:, 0, 0] * (0.5 - _GAUSS)), spline(t[:-1] + dt[:, 0, 0] * (0.5 + _GAUSS))
+    inc = Rotation.from_rotvec((0.5 * dt * (w1 + w2) + np.sqrt(3) / 12 * dt**2 * np.cross(w1, w2)).reshape(-1, 3))
+    inc = inc.as_quat().reshape(839, 2, 4)
+    expected = np.empty((840, 2, 3, 3))
+    for k in range(2):
+        acc = R0[k]
+        expected[0, k] = acc.as_matrix()
+        for i in range(839):
+            acc = acc * Rotation.from_quat(inc[i, k])
+            expected[i + 1, k] = acc.as_matrix()
+    np.testing.assert_allclose(strapdown(t, w, R0.as_matrix()), expected, rtol=0, atol=1e-11)
