@@ -49,13 +49,59 @@ def _rot(R: np.ndarray, v: np.ndarray) -> np.ndarray:
     return np.einsum("nij,j->ni", R, v)
 
 
+@dataclass(frozen=True)
+class _SimpsonWeights:
+    """scipy's ``cumulative_simpson(y, x=t_s)`` for unequal intervals, reduced to per-interval weights that
+    depend on the time stamps only, so that they are computed once for all the columns and both integrations
+    of a window. Interval k (t_k → t_k+1) is integrated over the parabola through samples k, k+1 and
+    ``third[k]`` (k+2 on even intervals; k−1 on odd ones and on the last: scipy's h1/h2 choice), as
+    ``scale[k] · ((first[k] y_k + second[k] y_k+1) + last[k] y_third[k])``: the same operations in the same
+    order as scipy's eq. (8) of Cartwright (bitwise equal results; tested). Arrays (N−1, 1), third (N−1,)."""
+
+    scale: np.ndarray
+    first: np.ndarray
+    second: np.ndarray
+    last: np.ndarray
+    third: np.ndarray
+
+
+def _simpson_weights(t_s: np.ndarray) -> _SimpsonWeights:
+    """Weights of :class:`_SimpsonWeights` for strictly increasing (N,) ``t_s``, N ≥ 3."""
+    dt = np.diff(t_s)
+    m = dt.shape[0]
+    k = np.arange(m)
+    forward = (k % 2 == 0) & (k < m - 1)          # h1: the parabola reaches forward to k+2
+    x21 = dt
+    x32 = np.where(forward, dt[np.minimum(k + 1, m - 1)], dt[np.maximum(k - 1, 0)])
+    x21_x31 = x21 / (x21 + x32)
+    x21x21_x31x32 = x21_x31 * (x21 / x32)
+    coeff1 = 3 - x21_x31
+    coeff2 = 3 + x21x21_x31x32 + x21_x31
+    col = lambda a: a[:, None]  # noqa: E731
+    return _SimpsonWeights(scale=col(x21 / 6), first=col(np.where(forward, coeff1, coeff2)),
+                           second=col(np.where(forward, coeff2, coeff1)), last=col(-x21x21_x31x32),
+                           third=np.where(forward, k + 2, k - 1))
+
+
+def _cumulative_simpson(w: _SimpsonWeights, y: np.ndarray) -> np.ndarray:
+    """(N, m) ``cumulative_simpson(y, x=t_s, axis=0, initial=0.0)`` of (N, m) ``y`` with ``w`` from t_s."""
+    sub = w.scale * ((w.first * y[:-1] + w.second * y[1:]) + w.last * y[w.third])
+    return np.concatenate([np.zeros((1, y.shape[1])), np.cumsum(sub, axis=0)])
+
+
 def integrate_zupt(t_s: np.ndarray, a_g: np.ndarray, p0_g: np.ndarray) -> np.ndarray:
     """(N, 3) position from acceleration (N, 3), at rest at both ends of the window, starting at p0_g (3,).
-    Columns are independent: (N, 3k) and (3k,) integrate k points at once."""
-    v = cumulative_simpson(a_g, x=t_s, axis=0, initial=0.0)
+    Columns are independent: (N, 3k) and (3k,) integrate k points at once. Both integrations are scipy's
+    cumulative Simpson rule on the true (uneven) time stamps."""
+    if t_s.shape[0] < 3:  # scipy falls back to the trapezoidal rule
+        integrate = lambda y: cumulative_simpson(y, x=t_s, axis=0, initial=0.0)  # noqa: E731
+    else:
+        weights = _simpson_weights(t_s)
+        integrate = lambda y: _cumulative_simpson(weights, y)  # noqa: E731
+    v = integrate(a_g)
     frac = ((t_s - t_s[0]) / (t_s[-1] - t_s[0]))[:, None]
     v = v - frac * v[-1]
-    return p0_g + cumulative_simpson(v, x=t_s, axis=0, initial=0.0)
+    return p0_g + integrate(v)
 
 
 def arm_path(t_s: np.ndarray, R_g_um: np.ndarray, R_g_fm: np.ndarray, a_imu_um_g: np.ndarray,
