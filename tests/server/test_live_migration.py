@@ -152,7 +152,7 @@ def test_0003_adds_the_remembered_serial_source_to_open_streams(tmp_path):
               "(1, 'x', 'live', 'live:1', 'live', 'x')")
     c.execute("INSERT INTO live_streams (session_id, path, created_at) VALUES (7, 'live/7.txt', 'x')")
     before = _dump(c)
-    assert migrate(c) == [3]
+    assert migrate(c, _upto(tmp_path, 3)) == [3]
     assert _dump(c)["sessions"] == before["sessions"]
     assert [tuple(r) for r in c.execute("SELECT serial_port, serial_baudrate FROM live_streams")] == [(None, None)]
     c.execute("UPDATE live_streams SET serial_port = '/dev/ttyUSB0', serial_baudrate = 115200")

@@ -174,19 +174,20 @@ def test_a_restarted_server_opens_the_serial_port_again_by_itself(tmp_path, port
         admin.ok("DELETE", f"/live/{sid}/serial")
         srv.stop()
         srv.start()
-        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
-        time.sleep(1.0)
+        admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)  # remembered sources restart before the server answers
         assert live()["source"] is None and live()["state"] == "idle"
 
         # a port the server may no longer open is not re-opened (and forgotten, with a warning in the log)
         admin.ok("POST", f"/live/{sid}/serial", json={"port": str(link), "baudrate": 115200})
         wait_for(lambda: live()["device"] == "connected", 10, "the port again")
+        other = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
+        r = admin.post(f"/live/{other}/serial", json={"port": str(link)})  # one session per port
+        assert r.status_code == 409 and f"already streaming into live session {sid}" in r.json()["detail"]
         srv.kill()
         srv.extra_env["THROWLAB_LIVE_SERIAL_PORTS"] = "/dev/ttyUSB*"
         srv.start()
         admin = Api(srv, ADMIN_EMAIL, ADMIN_PASSWORD)
-        wait_for(lambda: "not restarting its serial source" in srv.log.read_text(), 10, "the warning")
-        assert live()["source"] is None
+        assert "not restarting its serial source" in srv.log.read_text() and live()["source"] is None
         port.unplug()
         ended = admin.ok("POST", f"/live/{sid}/end", 202)
         wait_job_done(admin, ended["job"]["id"])

@@ -340,6 +340,9 @@ def test_who_may_stream_and_what_is_refused(srv, admin, teams):
     for terminal in ("/dev/tty", "/dev/pts/0"):  # never someone's keyboard
         r = coach.post(f"/live/{sid}/serial", json={"port": terminal})
         assert r.status_code == 422 and "THROWLAB_LIVE_SERIAL_PORTS" in r.json()["detail"]
+    for escape in ("/dev/ttyUSB0/../pts/0", "/dev/ttyUSB/../../dev/tty", "/dev/ttyUSB0/./x"):  # "*" matches "/"
+        r = coach.post(f"/live/{sid}/serial", json={"port": escape})
+        assert r.status_code == 422 and "without '..'" in r.json()["detail"], escape
     r = coach.post(f"/live/{sid}/serial", json={"port": str(srv.db)})  # allowed here, but a plain file
     assert r.status_code == 422 and "not a serial device" in r.json()["detail"]
     assert coach.request("DELETE", f"/live/{sid}/serial").status_code == 422

@@ -104,7 +104,8 @@ class HubSettings:
     stats_save_s: how often the running stats are saved while streaming; serial_reconnect_s,
     serial_read_timeout_s: the server-side serial source's (see :class:`SerialSource`); serial_ports: the
     device path patterns a server-side source may open (THROWLAB_LIVE_SERIAL_PORTS), checked again when a
-    remembered source is restarted after a server restart."""
+    remembered source is restarted at start-up — None: remembered sources are left alone (not restarted,
+    not forgotten)."""
 
     max_pending_bytes: int = 8 << 20
     replay_chunk_bytes: int = 256 << 10
@@ -113,7 +114,7 @@ class HubSettings:
     stats_save_s: float = 5.0
     serial_reconnect_s: float = 0.5
     serial_read_timeout_s: float = 0.1
-    serial_ports: tuple[str, ...] = ()
+    serial_ports: tuple[str, ...] | None = None
 
 
 class StreamClosed(ServiceError):
@@ -320,6 +321,7 @@ class LiveRun:
         self.ending = False
         self.finished = False
         self._serial: tuple[SerialSource, threading.Event, threading.Thread] | None = None
+        self.serial_port: str | None = None  # the port of the running server-side serial source
         self._lock = threading.Lock()
         self._stopping = False
         self._last_pose = 0.0
@@ -429,11 +431,18 @@ class LiveRun:
                     self.inbox.put(("break", "the serial source failed", False))
                 except StreamClosed:
                     pass
+                try:  # it would fail again: a restarted server does not start it
+                    self.hub._remember_serial(self.session_id, None, None)
+                except Exception:
+                    log.exception("live session %s: forgetting its failed serial source failed", self.session_id)
             finally:
                 self.detach(label)
+                if self.serial_port == port:
+                    self.serial_port = None
 
         thread = threading.Thread(target=target, daemon=True, name=f"throwlab-serial-{self.session_id}")
         self._serial = (source, stop, thread)
+        self.serial_port = port
         thread.start()
 
     def stop_serial(self, timeout_s: float = 5.0) -> bool:
@@ -447,6 +456,7 @@ class LiveRun:
         if thread.is_alive():
             log.error("live session %s: the serial thread did not stop within %.0f s", self.session_id, timeout_s)
         self._serial = None
+        self.serial_port = None
         return True
 
     # ------------------------------------------------------------------------------------------ worker
@@ -701,7 +711,7 @@ class LiveHub:
         self._end_locks: dict[int, asyncio.Lock] = collections.defaultdict(asyncio.Lock)
         self._loop: asyncio.AbstractEventLoop | None = None
         self._ticker: asyncio.Task | None = None
-        self._resuming: asyncio.Task | None = None
+        self._serial_lock = asyncio.Lock()  # starting, stopping and restarting serial sources, one at a time
         self._prev_signals: dict[int, Any] = {}
         self._closing = False
 
@@ -709,23 +719,24 @@ class LiveHub:
 
     async def start(self) -> None:
         """Remember the loop, remove stream files of sessions that ended (their bytes are in the raw store),
-        start the status ticker, make SIGINT/SIGTERM end the event streams first, and restart the serial
-        sources that were running when the server last stopped (in the background)."""
+        restart the serial sources that were running when the server last stopped (before the server takes
+        requests: their sessions are loaded — the stream file read, re-analysed in each run's worker — and
+        the ports opened), start the status ticker and make SIGINT/SIGTERM end the event streams first."""
         self._loop = asyncio.get_running_loop()
         self.live_dir.mkdir(parents=True, exist_ok=True)
         await asyncio.to_thread(self._remove_ended_files)
+        if self.settings.serial_ports is not None:
+            await self._resume_serial()
         self._ticker = asyncio.create_task(self._tick_loop(), name="throwlab-live-status")
         self._chain_exit_signals()
-        self._resuming = asyncio.create_task(self._resume_serial(), name="throwlab-live-serial-resume")
 
     async def stop(self) -> None:
         """End every event stream, stop every source, write and close every stream file."""
         self._closing = True
         self._restore_signals()
-        for task in (self._resuming, self._ticker):
-            if task is not None:
-                task.cancel()
-                await asyncio.gather(task, return_exceptions=True)
+        if self._ticker is not None:
+            self._ticker.cancel()
+            await asyncio.gather(self._ticker, return_exceptions=True)
         self._end_streams()
         runs = list(self._runs.values())
         self._runs.clear()
@@ -916,9 +927,12 @@ class LiveHub:
         return run
 
     async def attach(self, session_id: int, kind: str = WEBSOCKET, label: str = WEBSOCKET) -> LiveRun:
-        """Attach a source (Conflict if one is attached; Gone if the session ended); returns the run."""
+        """Attach a source (Conflict if one is attached; Gone if the session ended); returns the run. A
+        websocket taking over a session forgets a serial source remembered for it."""
         run = await self.open_run(session_id)
         run.attach(kind, label)
+        if kind == WEBSOCKET:
+            await asyncio.to_thread(self._remember_serial, session_id, None, None)
         return run
 
     def detach(self, run: LiveRun, label: str = WEBSOCKET) -> None:
@@ -929,18 +943,30 @@ class LiveHub:
         return await asyncio.wrap_future(run.call(lambda: run.received_bytes))
 
     async def start_serial(self, session_id: int, port: str, baudrate: int) -> LiveRun:
-        """Start a server-side serial source and remember it (a restarted server starts it again)."""
+        """Start a server-side serial source and remember it (a restarted server starts it again). Conflict
+        if another live session reads that port."""
+        async with self._serial_lock:
+            run = await self._start_serial(session_id, port, baudrate)
+            await asyncio.to_thread(self._remember_serial, session_id, port, baudrate)
+            return run
+
+    async def _start_serial(self, session_id: int, port: str, baudrate: int) -> LiveRun:
+        other = next((r for r in self._runs.values() if r.serial_port == port and r.session_id != session_id
+                      and not r.finished), None)
+        if other is not None:
+            raise Conflict(f"{port} is already streaming into live session {other.session_id}; stop it there "
+                           f"first (one session per port)")
         run = await self.open_run(session_id)
         run.start_serial(port, baudrate)
-        await asyncio.to_thread(self._remember_serial, session_id, port, baudrate)
         return run
 
     async def stop_serial(self, session_id: int) -> bool:
         """Stop the session's serial source and forget it; whether one ran."""
-        run = self._runs.get(session_id)
-        ran = False if run is None else await asyncio.to_thread(run.stop_serial)
-        await asyncio.to_thread(self._remember_serial, session_id, None, None)
-        return ran
+        async with self._serial_lock:
+            run = self._runs.get(session_id)
+            ran = False if run is None else await asyncio.to_thread(run.stop_serial)
+            await asyncio.to_thread(self._remember_serial, session_id, None, None)
+            return ran
 
     def _remember_serial(self, session_id: int, port: str | None, baudrate: int | None) -> None:
         with self.db.write() as w:
@@ -951,22 +977,27 @@ class LiveHub:
         leave the bullpen's receiver unread). A port no longer allowed is forgotten, with a warning; a port
         not plugged in yet is waited for, as after an unplug."""
         remembered = await asyncio.to_thread(self._remembered_serial)
+        newest = {port: session_id for session_id, port, _ in remembered}  # one session per port: the newest
         for session_id, port, baudrate in remembered:
-            try:
-                live_svc.check_serial_port(port, self.settings.serial_ports, must_exist=False)
-            except Invalid as exc:
-                log.warning("live session %s: not restarting its serial source: %s", session_id, exc.detail)
-                await asyncio.to_thread(self._remember_serial, session_id, None, None)
-                continue
-            try:
-                run = await self.open_run(session_id)
-                run.start_serial(port, baudrate)
-            except asyncio.CancelledError:
-                raise
-            except Exception as exc:  # another source attached first, or the stream file is gone
-                log.warning("live session %s: could not restart its serial source %s: %s", session_id, port, exc)
-                continue
-            log.info("live session %s: serial source %s restarted after the server restart", session_id, port)
+            why = None
+            if newest[port] != session_id:
+                why = f"live session {newest[port]} was started on {port} later"
+            else:
+                try:
+                    live_svc.check_serial_port(port, self.settings.serial_ports, must_exist=False)
+                except Invalid as exc:
+                    why = exc.detail
+            if why is None:
+                try:
+                    async with self._serial_lock:
+                        await self._start_serial(session_id, port, baudrate)
+                    log.info("live session %s: serial source %s restarted after the server restart", session_id,
+                             port)
+                    continue
+                except Exception as exc:  # the stream file is gone, the port settings fail
+                    why = f"{type(exc).__name__}: {exc}"
+            log.warning("live session %s: not restarting its serial source %s: %s", session_id, port, why)
+            await asyncio.to_thread(self._remember_serial, session_id, None, None)
 
     def _remembered_serial(self) -> list[tuple[int, str, int]]:
         with self.db.read() as r:

@@ -136,6 +136,9 @@ def check_serial_port(port: str, patterns: tuple[str, ...], *, must_exist: bool 
     if "://" in port or not os.path.isabs(port):
         raise Invalid(f"port must be the absolute path of a serial device of the server (e.g. /dev/ttyUSB0), "
                       f"not {port!r}; GET /api/v1/live/ports lists them", field="port")
+    if os.path.normpath(port) != port or "/../" in port + "/":  # a pattern's * also matches "/": no way out
+        raise Invalid(f"port must be a plain device path, without '..', '.' or repeated '/' (not {port!r})",
+                      field="port")
     if not any(fnmatch.fnmatchcase(port, p) for p in patterns):
         raise Invalid(f"{port} is not among the serial ports this server may open ({', '.join(patterns)}; "
                       f"THROWLAB_LIVE_SERIAL_PORTS)", field="port")
