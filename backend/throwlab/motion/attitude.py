@@ -35,12 +35,11 @@ def triad(primary_imu: np.ndarray, secondary_imu: np.ndarray, primary_g: np.ndar
 
     Inputs are (3,) vectors in the IMU and global frames (any length; only directions matter).
     """
-    def basis(p: np.ndarray, s: np.ndarray) -> np.ndarray:
-        t1 = _unit(p)
-        t2 = _unit(cross(t1, s))  # np.cross costs ~15 µs on (3,) vectors; this is the same arithmetic
-        return np.stack([t1, t2, cross(t1, t2)], axis=1)
-
-    return basis(primary_g, secondary_g) @ basis(primary_imu, secondary_imu).T
+    p = np.stack([primary_g, primary_imu])              # both bases in one pass: (2, 3), global first
+    t1 = _unit(p)
+    t2 = _unit(cross(t1, np.stack([secondary_g, secondary_imu])))  # np.cross costs ~15 µs on (3,) vectors
+    basis = np.stack([t1, t2, cross(t1, t2)], axis=-1)  # (2, 3, 3): columns t1, t2, t3
+    return basis[0] @ basis[1].T
 
 
 def _spline_slopes(dt: np.ndarray, slope: np.ndarray) -> np.ndarray:

@@ -74,11 +74,52 @@ def still_mean(x: np.ndarray, w: Window, trim: int) -> np.ndarray:
     return x[_interior(w, trim)].mean(axis=0)
 
 
-def _bias_series(imu: ImuRecording, a: Window, b: Window, i0: int, i1: int, trim: int) -> np.ndarray:
+@dataclass(frozen=True)
+class _StillMeans:
+    """:func:`still_mean` of one IMU's series over each of a session's still windows, computed once per
+    session (one ``np.add.reduceat`` per series) instead of once per window, throw and use.
+
+    ``row[w]``: the row of window ``w``; ``t_s`` (W,) s, ``gyr_rps`` (W, 3) rad/s, ``acc_mps2`` (W, 3) m/s²,
+    ``mag_ut`` (W, 3) µT or None. A window not in the table is averaged on the spot (see :meth:`of`)."""
+
+    imu: ImuRecording
+    trim: int
+    row: dict[Window, int]
+    t_s: np.ndarray
+    gyr_rps: np.ndarray
+    acc_mps2: np.ndarray
+    mag_ut: np.ndarray | None
+
+    def of(self, series: str, w: Window) -> np.ndarray:
+        """The mean of ``series`` (an ImuRecording field name) over ``w``'s interior: (3,) or () for t_s."""
+        k = self.row.get(w)
+        if k is None:
+            return still_mean(getattr(self.imu, series), w, self.trim)
+        return getattr(self, series)[k]
+
+
+def _still_means(imu: ImuRecording, windows: tuple[Window, ...], trim: int) -> _StillMeans:
+    """The :class:`_StillMeans` of ``imu`` over ``windows`` (ordered, disjoint: a layout's stills)."""
+    interiors = [_interior(w, trim) for w in windows]
+    bounds = np.array([[s.start, s.stop] for s in interiors], dtype=np.intp).reshape(-1)
+    if bounds.size == 0 or np.any(np.diff(bounds) <= 0):  # not ordered and disjoint: one window at a time
+        return _StillMeans(imu, trim, {}, *(None,) * 4)
+    counts = np.diff(bounds)[::2]
+
+    def mean(x: np.ndarray) -> np.ndarray:
+        # reduceat sums [b0:b1], [b1:b2], …: every other one is a window's interior (the rest lie between them)
+        sums = np.add.reduceat(x[:bounds[-1]], bounds[:-1], axis=0)[::2]
+        return sums / counts.reshape((-1,) + (1,) * (x.ndim - 1))
+
+    return _StillMeans(imu, trim, {w: k for k, w in enumerate(windows)}, mean(imu.t_s), mean(imu.gyr_rps),
+                       mean(imu.acc_mps2), None if imu.mag_ut is None else mean(imu.mag_ut))
+
+
+def _bias_series(means: _StillMeans, a: Window, b: Window, i0: int, i1: int) -> np.ndarray:
     """(i1−i0, 3) gyro bias, linear in time between the means of still windows a and b."""
-    ba, bb = still_mean(imu.gyr_rps, a, trim), still_mean(imu.gyr_rps, b, trim)
-    ta, tb = still_mean(imu.t_s, a, trim), still_mean(imu.t_s, b, trim)
-    frac = np.clip((imu.t_s[i0:i1] - ta) / max(tb - ta, 1e-9), 0.0, 1.0)[:, None]
+    ba, bb = means.of("gyr_rps", a), means.of("gyr_rps", b)
+    ta, tb = means.of("t_s", a), means.of("t_s", b)
+    frac = np.clip((means.imu.t_s[i0:i1] - ta) / max(tb - ta, 1e-9), 0.0, 1.0)[:, None]
     return ba + frac * (bb - ba)
 
 
@@ -92,12 +133,19 @@ def gyro_attitudes_at_stills(imu: ImuRecording, stills: tuple[Window, ...], R_fi
                              trim: int) -> list[np.ndarray]:
     """R_g_imu (3, 3) in each still window, propagated by the gyroscope from ``R_first`` in ``stills[0]``
     and re-levelled by the accelerometer in every still (heading kept, tilt from gravity)."""
+    return _gyro_attitudes_at_stills(_still_means(imu, stills, trim), stills, R_first)
+
+
+def _gyro_attitudes_at_stills(means: _StillMeans, stills: tuple[Window, ...], R_first: np.ndarray
+                              ) -> list[np.ndarray]:
+    """:func:`gyro_attitudes_at_stills` with the still means of the session."""
+    imu = means.imu
     out = [R_first]
     for a, b in zip(stills[:-1], stills[1:]):
         i0, i1 = a.i1 - 1, b.i0 + 1
-        gyr = imu.gyr_rps[i0:i1] - _bias_series(imu, a, b, i0, i1, trim)
+        gyr = imu.gyr_rps[i0:i1] - _bias_series(means, a, b, i0, i1)
         R_pred = strapdown(imu.t_s[i0:i1], gyr, out[-1])[-1]
-        up = still_mean(imu.acc_mps2, b, trim)
+        up = means.of("acc_mps2", b)
         h_imu, h_g = _horizontal_pair(R_pred, up)
         out.append(triad(up, h_imu, UP, h_g))
     return out
@@ -108,18 +156,19 @@ class _ImuContext:
     """What the per-throw stage needs of one IMU (mirrored into right-arm data)."""
 
     imu: ImuRecording
+    means: _StillMeans                    # still means over the layout's still windows
     alignment: Alignment
     mag_ref_g: np.ndarray | None
     gyro_R_at_still: Callable[[], dict[int, np.ndarray] | None]   # lazily: only without a usable magnetometer
 
 
-def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings, trim: int
+def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings
                       ) -> tuple[np.ndarray, str, str | None]:
     """R_g_imu at the set position, the heading source and a warning if the magnetometer was refused."""
-    up = still_mean(ctx.imu.acc_mps2, pre, trim)
+    up = ctx.means.of("acc_mps2", pre)
     warning = None
     if ctx.mag_ref_g is not None:
-        m = still_mean(ctx.imu.mag_ut, pre, trim)
+        m = ctx.means.of("mag_ut", pre)
         # inclination: the field's angle below the horizontal (the magnetic dip), here and in the alignment
         dip = np.degrees(np.arcsin(np.clip(-(up @ m) / np.linalg.norm(up) / np.linalg.norm(m), -1, 1)))
         dip_ref = np.degrees(np.arcsin(np.clip(-ctx.mag_ref_g[2] / np.linalg.norm(ctx.mag_ref_g), -1, 1)))
@@ -153,18 +202,18 @@ class _ThrowKinematics:
 
 
 def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0: int, i1: int,
-                      settings: AnalysisSettings, trim: int) -> _ThrowKinematics:
+                      settings: AnalysisSettings) -> _ThrowKinematics:
     """Initial attitude → strapdown → the frames graph (seed Fig. 17) for one throw window."""
     t = ctx["upper_arm"].imu.t_s[i0:i1]
     gyr, R0, acc_free, g_here, warnings, sources = {}, {}, {}, [], [], set()
     for name in IMUS:
         c = ctx[name]
-        gyr[name] = c.imu.gyr_rps[i0:i1] - _bias_series(c.imu, pre, post, i0, i1, trim)
-        R0[name], source, warning = _initial_attitude(c, pre, settings, trim)
+        gyr[name] = c.imu.gyr_rps[i0:i1] - _bias_series(c.means, pre, post, i0, i1)
+        R0[name], source, warning = _initial_attitude(c, pre, settings)
         sources.add(source)
         if warning:
             warnings.append(f"{name.replace('_', ' ')} {warning}")
-        g_here.append(float(np.linalg.norm(still_mean(c.imu.acc_mps2, pre, trim))))
+        g_here.append(float(np.linalg.norm(c.means.of("acc_mps2", pre))))
     # both IMUs in one call (one clock: one spline, one prefix scan), each exactly as on its own
     R_g_imus = strapdown(t, np.stack([gyr[n] for n in IMUS], axis=1), np.stack([R0[n] for n in IMUS]))
     graph = FrameGraph()
@@ -275,10 +324,9 @@ def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], c
     """One throw, in right-arm data (``athlete`` already mirrored for a left arm); outputs mirrored back."""
     pre, post = layout.before[j], layout.after[j]
     margin = int(round(settings.segmentation.window_margin_s * fs))
-    trim = int(round(settings.still_trim_s * fs))
     i0 = max(pre.i1 - margin, pre.i0 + pre.n // 2)
     i1 = min(post.i0 + margin, post.i0 + post.n // 2)
-    kin = _throw_kinematics(ctx, pre, post, i0, i1, settings, trim)
+    kin = _throw_kinematics(ctx, pre, post, i0, i1, settings)
     t = kin.t
     ua, fa = athlete.upper_arm, athlete.forearm
     k = (ua.length_m / float(np.linalg.norm(ua.sensor_position_m))) if settings.upper_arm_k_factor else 1.0
@@ -314,24 +362,25 @@ def _context_from_trial(name: str, imu: ImuRecording, layout: SessionLayout, set
                         trim: int, warnings: list[str]) -> _ImuContext:
     """Alignment and magnetic reference from this session's own alignment trial."""
     reps = layout.reps
-    gyr = imu.gyr_rps[reps.i0:reps.i1] - _bias_series(imu, layout.neutral, layout.neutral_after,
-                                                       reps.i0, reps.i1, trim)
+    means = _still_means(imu, layout.stills, trim)
+    gyr = imu.gyr_rps[reps.i0:reps.i1] - _bias_series(means, layout.neutral, layout.neutral_after,
+                                                       reps.i0, reps.i1)
     al = align_imu(imu.acc_mps2[_interior(layout.neutral, trim)], imu.t_s[reps.i0:reps.i1], gyr,
                    name=f"{name.replace('_', ' ')} sensor")
     if al.axis_share < 0.9 or al.axis_tilt_deg > 15.0:
         warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor was not a clean sagittal "
                         f"flexion (share {al.axis_share:.2f}, axis tilt {al.axis_tilt_deg:.0f}°)")
     use_mag = settings.use_magnetometer and imu.mag_ut is not None and \
-        float(np.linalg.norm(still_mean(imu.mag_ut, layout.neutral, trim))) > 1.0  # µT: a live magnetometer
+        float(np.linalg.norm(means.of("mag_ut", layout.neutral))) > 1.0  # µT: a live magnetometer
     # in the neutral posture R_g_seg = I, so R_g_imu = R_seg_imu (ERRATA §3.4.1)
-    mag_ref = al.R_seg_imu @ still_mean(imu.mag_ut, layout.neutral, trim) if use_mag else None
+    mag_ref = al.R_seg_imu @ means.of("mag_ut", layout.neutral) if use_mag else None
     stills = layout.stills[layout.stills.index(layout.neutral):]
 
     @functools.cache
     def gyro_heading() -> dict[int, np.ndarray]:
-        return {w.i0: R for w, R in zip(stills, gyro_attitudes_at_stills(imu, stills, al.R_seg_imu, trim))}
+        return {w.i0: R for w, R in zip(stills, _gyro_attitudes_at_stills(means, stills, al.R_seg_imu))}
 
-    return _ImuContext(imu, al, mag_ref, gyro_heading)
+    return _ImuContext(imu, means, al, mag_ref, gyro_heading)
 
 
 def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", mirrored: bool,
@@ -353,15 +402,16 @@ def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", m
         R = mirror_rotation(R)
         m = None if m is None else mirror_points(m)
         R_start = None if R_start is None else mirror_rotation(R_start)
-    if R_start is None:
-        return _ImuContext(imu, Alignment(R, float("nan"), float("nan"), float("nan")), m, lambda: None)
     stills = layout.stills
+    means = _still_means(imu, stills, trim)
+    if R_start is None:
+        return _ImuContext(imu, means, Alignment(R, float("nan"), float("nan"), float("nan")), m, lambda: None)
 
     @functools.cache
     def gyro_heading() -> dict[int, np.ndarray]:
-        return {w.i0: Rs for w, Rs in zip(stills, gyro_attitudes_at_stills(imu, stills, R_start, trim))}
+        return {w.i0: Rs for w, Rs in zip(stills, _gyro_attitudes_at_stills(means, stills, R_start))}
 
-    return _ImuContext(imu, Alignment(R, float("nan"), float("nan"), float("nan")), m, gyro_heading)
+    return _ImuContext(imu, means, Alignment(R, float("nan"), float("nan"), float("nan")), m, gyro_heading)
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,48 @@
+"""Layer 4 for the pipeline's per-session shortcuts: the still means computed once per session (one
+``np.add.reduceat`` per series) are the per-window ``still_mean`` numbers, and the gyro-propagated attitudes
+built on them are unchanged."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from throwlab.motion.pipeline import _still_means, gyro_attitudes_at_stills, still_mean
+from throwlab.motion.recording import ImuRecording
+from throwlab.motion.segmentation import Window
+
+
+def _imu(n: int = 3000, seed: int = 0) -> ImuRecording:
+    rng = np.random.default_rng(seed)
+    t = 7.0 + np.cumsum(rng.uniform(3.5e-3, 4.5e-3, n))
+    return ImuRecording(t, rng.standard_normal((n, 3)) * 0.3 + 0.01, rng.standard_normal((n, 3)) + [0, 0, 9.8],
+                        rng.standard_normal((n, 3)) * 5 + [20.0, 0.0, -40.0])
+
+
+def test_still_means_equal_still_mean_per_window():
+    imu = _imu()
+    # ordered, disjoint windows; one reaching the last sample, one shorter than four trims
+    stills = (Window(0, 400), Window(401, 520), Window(900, 1000), Window(1400, 1410), Window(2500, 3000))
+    means = _still_means(imu, stills, trim=25)
+    for w in stills + (Window(1500, 1700),):  # the last one is not in the table: averaged on the spot
+        for series in ("t_s", "gyr_rps", "acc_mps2", "mag_ut"):
+            np.testing.assert_allclose(means.of(series, w), still_mean(getattr(imu, series), w, 25), rtol=1e-13)
+
+
+def test_gyro_attitudes_at_stills_from_the_table_equal_the_plain_computation():
+    from throwlab.motion.attitude import strapdown, triad
+    from throwlab.motion.pipeline import UP, _horizontal_pair
+
+    imu, trim = _imu(seed=3), 25
+    stills = (Window(0, 400), Window(700, 1000), Window(1500, 1900), Window(2600, 3000))
+    out = [np.eye(3)]
+    for a, b in zip(stills[:-1], stills[1:]):  # the straightforward spelling, one still_mean at a time
+        i0, i1 = a.i1 - 1, b.i0 + 1
+        ba, bb = still_mean(imu.gyr_rps, a, trim), still_mean(imu.gyr_rps, b, trim)
+        ta, tb = still_mean(imu.t_s, a, trim), still_mean(imu.t_s, b, trim)
+        bias = ba + np.clip((imu.t_s[i0:i1] - ta) / (tb - ta), 0.0, 1.0)[:, None] * (bb - ba)
+        R_pred = strapdown(imu.t_s[i0:i1], imu.gyr_rps[i0:i1] - bias, out[-1])[-1]
+        up = still_mean(imu.acc_mps2, b, trim)
+        h_imu, h_g = _horizontal_pair(R_pred, up)
+        out.append(triad(up, h_imu, UP, h_g))
+    got = gyro_attitudes_at_stills(imu, stills, np.eye(3), trim)
+    np.testing.assert_allclose(np.stack(got), np.stack(out), rtol=0, atol=1e-12)
