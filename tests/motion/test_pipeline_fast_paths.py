@@ -46,3 +46,24 @@ def test_gyro_attitudes_at_stills_from_the_table_equal_the_plain_computation():
         out.append(triad(up, h_imu, UP, h_g))
     got = gyro_attitudes_at_stills(imu, stills, np.eye(3), trim)
     np.testing.assert_allclose(np.stack(got), np.stack(out), rtol=0, atol=1e-12)
+
+
+def test_series_times_vector_and_constant_equal_einsum_and_matmul():
+    """The (N, 3, 3) · (3,) and series · constant products as one BLAS call over all rows."""
+    from scipy.spatial.transform import Rotation
+
+    from throwlab.motion.dynamics import _rot as rot_dynamics
+    from throwlab.motion.frames import FrameGraph
+    from throwlab.motion.trajectory import _rot as rot_trajectory
+
+    R = Rotation.random(2 * 301, random_state=4).as_matrix().reshape(301, 2, 3, 3)
+    v = np.array([0.01, -0.02, -0.3])
+    for series in (R[:, 0], np.ascontiguousarray(R[:, 1])):  # a strided view (strapdown's) and a copy
+        for rot in (rot_dynamics, rot_trajectory):
+            np.testing.assert_allclose(rot(series, v), np.einsum("nij,j->ni", series, v), rtol=0, atol=1e-15)
+    C = Rotation.random(random_state=5).as_matrix()
+    g = FrameGraph()
+    g.add_transform("g", "imu", R[:, 0])
+    g.add_transform("seg", "imu", C)
+    np.testing.assert_allclose(g.rotation("g", "seg"), R[:, 0] @ C.T, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(g.rotation("seg", "g"), C @ np.swapaxes(R[:, 0], 1, 2), rtol=0, atol=1e-15)

@@ -75,7 +75,9 @@ class JointLoads:
 
 
 def _rot(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return np.einsum("nij,j->ni", R, v)
+    """(N, 3) ``R_k v`` of (N, 3, 3) ``R`` and a (3,) vector: the N·3 rows of R times v in one matrix–vector
+    product (a third of einsum's time on a throw)."""
+    return (R.reshape(-1, 3) @ v).reshape(R.shape[:-1])
 
 
 def _inertia_term(R: np.ndarray, inertia_com: np.ndarray, omega: np.ndarray, alpha: np.ndarray,

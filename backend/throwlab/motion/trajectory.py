@@ -45,8 +45,9 @@ def free_acceleration(R_g_imu: np.ndarray, acc_imu_mps2: np.ndarray, g_mps2: flo
 
 
 def _rot(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(N, 3) ``R_k v`` of (N, 3, 3) ``R`` and a (3,) vector (einsum: faster than ``R @ v``)."""
-    return np.einsum("nij,j->ni", R, v)
+    """(N, 3) ``R_k v`` of (N, 3, 3) ``R`` and a (3,) vector: the N·3 rows of R times v in one matrix–vector
+    product (a third of einsum's time, a fifth of ``R @ v``'s on a throw)."""
+    return (R.reshape(-1, 3) @ v).reshape(R.shape[:-1])
 
 
 @dataclass(frozen=True)
