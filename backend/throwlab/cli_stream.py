@@ -21,11 +21,12 @@ How it is built:
 - The event loop owns one websocket at a time and reconnects with exponential backoff (0.25 s … 5 s).
   Frames end at line boundaries (a line is split only when a single line is longer than a frame).
 
-With ``--save DIR`` the command also keeps a local copy: ``DIR/live_stream.txt`` holds exactly the bytes of
-the server's raw stream from this run on (the device's bytes as read, :data:`DEVICE_MARKER` where it went
-away), appended and fsynced about once a second, and ``DIR/session.json`` the athlete's body and the ball
-mass — a session bundle ``throwlab analyze DIR`` reads, or that can be uploaded, if the server never gets the
-rest.
+With ``--save DIR`` the command also keeps a local copy: ``DIR/live_stream.txt`` holds the bytes of the
+server's raw stream from this run on (the device's bytes as read, :data:`DEVICE_MARKER` where it went away;
+after this command was killed and resumed into the same folder, possibly also bytes the server never got),
+appended and fsynced about once a second; ``DIR/session.json`` the athlete's body and the ball mass and
+``DIR/calibration.json`` the setup's sensor calibrations — a session bundle ``throwlab analyze DIR`` reads,
+or that can be uploaded, if the server never gets the rest.
 
 Exit codes: 0 the session was ended (or left live with ``--no-end``) with every byte stored; 1 the stream
 stopped with bytes the server did not store, or the session was ended elsewhere, or ending it failed; 2 bad
@@ -71,8 +72,10 @@ POST /api/v1/auth/tokens while logged in; it is shown only once:
        -d '{"name": "bullpen laptop"}' http://127.0.0.1:8000/api/v1/auth/tokens    # answers {"token": ...}
 
 local copy: with --save DIR the stream is also kept on this machine, as a session bundle (DIR/live_stream.txt,
-exactly the server's stream file; DIR/session.json, the athlete's body and the ball mass). If the server is
-lost for good: throwlab analyze DIR, or upload DIR's two files on the athlete's page. While the server is
+the server's stream file from this run on; DIR/session.json, the athlete's body and the ball mass;
+DIR/calibration.json, the setup's sensor calibrations if any). If the server is lost for good: throwlab
+analyze DIR, or upload DIR's files for the athlete (a session without its own alignment trial needs its
+sensor setup: upload it with that setup). While the server is
 away, what it has not stored is held in memory (about 12 MB a minute at 1 kHz) — with --save at most 32 MB
 of it, the newest; the rest is read back from DIR when the server returns.
 
@@ -276,31 +279,42 @@ class Outbox:
 class LocalCopy:
     """``throwlab stream --save DIR``: the stream as the server stores it, kept on this machine too.
 
-    ``DIR/live_stream.txt`` gets every byte appended as read (markers included), fsynced at most every
-    ``sync_s`` seconds and at :meth:`close`; ``DIR/session.json`` is written once (atomically). A folder that
-    already holds a stream is appended to (``--resume`` into the same folder continues it). The
-    :class:`Outbox` reads bytes it dropped from memory back from here (:meth:`read`).
+    ``DIR/live_stream.txt`` gets every byte appended as read (markers included); a thread fsyncs it every
+    ``sync_s`` seconds while it grows (never on the event loop) and :meth:`close` does a last time.
+    ``DIR/session.json`` (and ``DIR/calibration.json``, the setup's sensor calibrations, when there are any)
+    are written once, atomically. A folder that already holds a stream is appended to (``--resume`` into the
+    same folder continues it). The :class:`Outbox` reads bytes it dropped from memory back from here
+    (:meth:`read`).
     """
 
     STREAM = "live_stream.txt"
     SESSION = "session.json"
+    CALIBRATION = "calibration.json"
 
-    def __init__(self, folder: str | os.PathLike, session_doc: dict, sync_s: float = 1.0) -> None:
+    def __init__(self, folder: str | os.PathLike, session_doc: dict, sync_s: float = 1.0,
+                 calibration_doc: dict | None = None) -> None:
         import json
+        import threading
         from pathlib import Path
 
         self.folder = Path(folder)
         self.folder.mkdir(parents=True, exist_ok=True)
         self.stream, self.session = self.folder / self.STREAM, self.folder / self.SESSION
-        tmp = self.session.with_name(self.session.name + ".tmp")
-        tmp.write_text(json.dumps(session_doc, indent=1) + "\n", encoding="utf-8")
-        os.replace(tmp, self.session)
+        docs = [(self.session, session_doc)] + ([(self.folder / self.CALIBRATION, calibration_doc)]
+                                                 if calibration_doc else [])
+        for path, doc in docs:
+            tmp = path.with_name(path.name + ".tmp")
+            tmp.write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
+            os.replace(tmp, path)
+        self.files = [self.stream.name] + [p.name for p, _ in docs]
         self._fd = os.open(self.stream, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
         self._rfd = os.open(self.stream, os.O_RDONLY)
         self.size = os.fstat(self._fd).st_size
         self.failed: str | None = None  # why appending stopped (the file stays readable)
-        self._sync_s = sync_s
-        self._synced = time.monotonic()
+        self._synced_size = self.size
+        self._stop = threading.Event()
+        self._syncer = threading.Thread(target=self._sync_loop, args=(sync_s,), daemon=True, name="local-copy-sync")
+        self._syncer.start()
 
     def append(self, data: bytes) -> int:
         """Append ``data``; returns where it starts in the file. On OSError (a full disk) the file may hold
@@ -311,10 +325,18 @@ class LocalCopy:
             n = os.write(self._fd, view)
             view = view[n:]
             self.size += n
-        if time.monotonic() - self._synced >= self._sync_s:
-            os.fsync(self._fd)
-            self._synced = time.monotonic()
         return at
+
+    def _sync_loop(self, sync_s: float) -> None:
+        while not self._stop.wait(sync_s):
+            size = self.size
+            if size != self._synced_size:
+                try:
+                    os.fsync(self._fd)
+                except OSError as exc:
+                    self.failed = self.failed or f"{type(exc).__name__}: {exc}"
+                    return
+                self._synced_size = size
 
     def read(self, fpos: int, size: int) -> bytes:
         """``size`` bytes from ``fpos`` (what :meth:`append` wrote there)."""
@@ -325,6 +347,8 @@ class LocalCopy:
 
     def close(self) -> None:
         if self._fd >= 0:
+            self._stop.set()
+            self._syncer.join(10.0)
             try:
                 os.fsync(self._fd)
             except OSError:
@@ -575,8 +599,23 @@ class Streamer:
         session = live["session"]
         athlete = await self._http(client, "GET", f"/athletes/{session['athlete_id']}")
         doc = {"athlete": athlete["body"], "ball_mass_kg": float(live.get("ball_mass_kg") or 0.0)}
-        copy = LocalCopy(self.s.save_dir, doc, self.s.save_sync_s)
-        self.con.err(f"keeping a local copy in {copy.folder}/ ({copy.stream.name}, {copy.session.name})")
+        calibration = {}  # what the server applies: the newest calibration of each of the setup's sensors
+        if session.get("setup_id") is not None:
+            try:
+                setup = await self._http(client, "GET", f"/setups/{session['setup_id']}")
+                for imu in ("upper_arm", "forearm"):
+                    sensor = setup.get(f"{imu}_sensor_id")
+                    if sensor is not None:
+                        page = await self._http(client, "GET", f"/sensors/{sensor}/calibrations",
+                                                params={"limit": 1})
+                        if page.get("items"):
+                            calibration[imu] = page["items"][0]["calibration"]
+            except Refused as exc:  # the copy is still worth keeping
+                calibration = {}
+                self.con.err(f"throwlab: the setup's sensor calibrations could not be read ({exc}); the local copy "
+                             f"has no {LocalCopy.CALIBRATION}")
+        copy = LocalCopy(self.s.save_dir, doc, self.s.save_sync_s, calibration or None)
+        self.con.err(f"keeping a local copy in {copy.folder}/ ({', '.join(copy.files)})")
         return copy
 
     # ------------------------------------------------------------------------------------------ HTTP
@@ -750,7 +789,15 @@ class Streamer:
             if self.outbox.unsent_bytes < self.s.frame_bytes // 4 and not self._input_closed:
                 await asyncio.sleep(self.s.batch_s)  # gather a few ms into one frame
             while self.outbox.has_unsent():
-                for frame in self.outbox.take(self.s.frame_bytes):
+                try:
+                    frames = self.outbox.take(self.s.frame_bytes)
+                except OSError as exc:  # reading back from the local copy failed (the disk went away)
+                    if self._copy is not None:
+                        self._copy.failed = f"{type(exc).__name__}: {exc}"
+                    self._stop_with(f"the local copy cannot be read back ({exc}): streaming stops with "
+                                    f"{self.outbox.unsent_bytes:,d} bytes the server does not have", 1, no_end=True)
+                    return
+                for frame in frames:
                     await ws.send(frame if isinstance(frame, bytes) else json.dumps(frame))
 
     def _report_warnings(self) -> None:
@@ -965,8 +1012,8 @@ class Streamer:
             self.con.err(f"throwlab: error: the server has not stored the last {left:,d} bytes of the stream")
             if self._copy is not None and self._copy.failed is None:
                 self.con.err(f"throwlab: every byte is in the local copy {self._copy.folder}/: analyse it with "
-                             f"`throwlab analyze {self._copy.folder}` or upload its {self._copy.stream.name} and "
-                             f"{self._copy.session.name} on the athlete's page")
+                             f"`throwlab analyze {self._copy.folder}` or upload its files "
+                             f"({', '.join(self._copy.files)}) for the athlete")
             code = code or 1
         if self._ended_job is not None:
             self.con.out(f"session {self.session_id} ended; analysis job {self._ended_job}")
@@ -1010,10 +1057,16 @@ def cmd_stream(args: argparse.Namespace) -> int:
     if args.resume is not None and (args.athlete is not None or args.setup is not None
                                     or args.ball_mass is not None):
         return _fail("--resume continues an existing session: leave out --athlete, --setup and --ball-mass")
-    if args.save is not None:
+    if args.save is not None:  # checked before a session is created
         folder = os.path.abspath(args.save)
         if os.path.exists(folder) and not os.path.isdir(folder):
             return _fail(f"--save {args.save}: not a folder")
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as exc:
+            return _fail(f"--save {args.save}: cannot create the folder ({exc.strerror})")
+        if not os.access(folder, os.W_OK | os.X_OK):
+            return _fail(f"--save {args.save}: this user may not write there")
         if args.resume is None and os.path.exists(os.path.join(folder, LocalCopy.STREAM)):
             return _fail(f"--save {args.save}: it already holds a {LocalCopy.STREAM} (of another session?); choose "
                          f"a new folder, or continue that session with --resume ID")

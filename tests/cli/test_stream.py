@@ -598,3 +598,45 @@ def test_a_failing_local_copy_loses_nothing_for_the_server(tmp_path, capsys):
     err = capsys.readouterr().err
     assert err.count("the local copy in") == 1 and "streaming to the server goes on" in err
     copy.close()
+
+
+def test_the_local_copy_carries_the_setups_sensor_calibrations(live_server, coach, tmp_path):
+    """--save for a session of a sensor setup: calibration.json holds what the server applies (the newest
+    calibration of each of the setup's sensors), so `throwlab analyze DIR` gives the server's numbers."""
+    import asyncio
+    from datetime import datetime, timezone
+
+    import httpx
+
+    from throwlab.cli import uncalibrated
+    from throwlab.cli_stream import Console, StreamSettings, Streamer
+    from throwlab.formats.bundle import load_bundle
+
+    rec = simulate_session(SimulationSettings(fs_hz=FS_HZ, n_throws=0, seed=SEED)).recording
+    cals = json.loads(uncalibrated(rec, 5)[1])
+    team_id = coach.ok("GET", f"/athletes/{coach.athlete_id}")["team_id"]
+    sensor = coach.ok("POST", "/sensors", 201, json={"team_id": team_id, "serial": "SN-copy-fa"})["id"]
+    coach.ok("POST", f"/sensors/{sensor}/calibrations", 201, json=cals["upper_arm"])  # an older one
+    coach.ok("POST", f"/sensors/{sensor}/calibrations", 201, json=cals["forearm"])
+    setup = coach.ok("POST", "/setups", 201, json={"athlete_id": coach.athlete_id, "forearm_sensor_id": sensor,
+                                                   "date": datetime.now(timezone.utc).date().isoformat()})
+    live = coach.ok("POST", "/live", 201, json={"athlete_id": coach.athlete_id, "setup_id": setup["id"],
+                                                "ball_mass_kg": 0.145})
+    settings = StreamSettings(port="/dev/null", server=live_server.url, token=coach.token,
+                              save_dir=str(tmp_path / "copy"))
+
+    async def open_copy():
+        async with httpx.AsyncClient(base_url=live_server.url + "/api/v1",
+                                     headers={"Authorization": f"Bearer {coach.token}"}) as client:
+            return await Streamer(settings, Console(False))._open_copy(client, live)
+
+    copy = asyncio.run(open_copy())
+    try:
+        assert json.loads((tmp_path / "copy" / "calibration.json").read_text()) == {"forearm": cals["forearm"]}
+        copy.append(b"".join(recording_to_lines(rec.upper_arm, rec.forearm)))
+    finally:
+        copy.close()
+    bundle = load_bundle(tmp_path / "copy")
+    assert bundle.calibrated == ("forearm",) and bundle.ball_mass_kg == 0.145
+    assert copy.files == ["live_stream.txt", "session.json", "calibration.json"]
+    coach.ok("POST", f"/live/{live['session']['id']}/end", 202)
