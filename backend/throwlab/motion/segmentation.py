@@ -102,7 +102,13 @@ def still_mask(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, flo
 
     thresholds: (gyro °/s, accelerometer g) to use instead of adapting them to this recording (a live
     session keeps the ones its first part gave, so later stretches are cut the same way)."""
-    fs = rec.upper_arm.fs_hz
+    return _still_mask(rec, s, thresholds, rec.upper_arm.fs_hz)
+
+
+def _still_mask(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, float] | None, fs: float
+                ) -> tuple[np.ndarray, float, float]:
+    """:func:`still_mask` with the recording's sample rate ``fs`` (Hz) already known (a median over the
+    whole clock: session_layout finds it once)."""
     w = max(5, int(round(s.window_s * fs)))
     imus: tuple[ImuRecording, ...] = (rec.upper_arm, rec.forearm)
     gdev = [_moving_dev(i.gyr_rps, w) / DEG for i in imus]
@@ -127,8 +133,14 @@ def still_mask(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, flo
 def still_windows(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, float] | None = None
                   ) -> tuple[tuple[Window, ...], float, float]:
     """Still windows of at least ``min_still_s``, in order, and the thresholds used (see still_mask)."""
-    mask, g_thr, a_thr = still_mask(rec, s, thresholds)
-    n_min = int(round(s.min_still_s * rec.upper_arm.fs_hz))
+    return _still_windows(rec, s, thresholds, rec.upper_arm.fs_hz)
+
+
+def _still_windows(rec: ArmRecording, s: StillSettings, thresholds: tuple[float, float] | None, fs: float
+                   ) -> tuple[tuple[Window, ...], float, float]:
+    """:func:`still_windows` with the sample rate ``fs`` (Hz) already known."""
+    mask, g_thr, a_thr = _still_mask(rec, s, thresholds, fs)
+    n_min = int(round(s.min_still_s * fs))
     return tuple(w for w in _runs(mask) if w.n >= n_min), g_thr, a_thr
 
 
@@ -137,10 +149,11 @@ def _unit_mean(x: np.ndarray) -> np.ndarray:
     return m / np.linalg.norm(m)
 
 
-def _looks_like_reps(rec: ArmRecording, reps: Window, neutral: Window, settings: SegmentationSettings) -> bool:
+def _looks_like_reps(rec: ArmRecording, reps: Window, neutral: Window, settings: SegmentationSettings,
+                     fs: float) -> bool:
     """Flexion/extension repetitions: both IMUs turn about one axis (the straight arm is one body), back and
-    forth at least twice, through a real angle."""
-    if reps.n < 2 * rec.upper_arm.fs_hz:
+    forth at least twice, through a real angle. fs: the sample rate, Hz."""
+    if reps.n < 2 * fs:
         return False
     for imu in (rec.upper_arm, rec.forearm):
         w = imu.gyr_rps[reps.i0:reps.i1] - imu.gyr_rps[neutral.i0:neutral.i1].mean(axis=0)
@@ -153,10 +166,10 @@ def _looks_like_reps(rec: ArmRecording, reps: Window, neutral: Window, settings:
     return True
 
 
-def _alignment_trial(rec: ArmRecording, stills: tuple[Window, ...], settings: SegmentationSettings
+def _alignment_trial(rec: ArmRecording, stills: tuple[Window, ...], settings: SegmentationSettings, fs: float
                      ) -> tuple[Window, Window, int] | str:
-    """(neutral, reps, index of the still after the reps), or what is missing, in a coach's words."""
-    fs = rec.upper_arm.fs_hz
+    """(neutral, reps, index of the still after the reps), or what is missing, in a coach's words.
+    fs: the sample rate, Hz."""
     t = rec.t_s
     if not stills or t[stills[0].i0] - t[0] > settings.neutral_search_s or \
             stills[0].n < settings.neutral_min_s * fs:
@@ -174,7 +187,7 @@ def _alignment_trial(rec: ArmRecording, stills: tuple[Window, ...], settings: Se
     if back is None:  # the protocol's "then still again" in another posture: the first long-enough pause
         back = next((k for k, w in enumerate(stills[1:], start=1)
                      if w.i0 - neutral.i1 >= settings.reps_min_s * fs), None)
-    if back is None or not _looks_like_reps(rec, Window(neutral.i1, stills[back].i0), neutral, settings):
+    if back is None or not _looks_like_reps(rec, Window(neutral.i1, stills[back].i0), neutral, settings, fs):
         return ("no alignment repetitions found: after the neutral stand, raise the straight arm forward and "
                 "lower it 5 times in the sagittal plane, then stand still in the neutral posture again")
     return neutral, Window(neutral.i1, stills[back].i0), back
@@ -192,8 +205,9 @@ def session_layout(rec: ArmRecording, settings: SegmentationSettings = Segmentat
     looked for: throws from the first still on), ``thresholds`` (the still thresholds of the session so far,
     see still_mask) and ``top_peak_dps`` (the largest segment peak seen so far, for the relative throw
     threshold)."""
-    stills, g_thr, a_thr = still_windows(rec, settings.still, thresholds)
-    trial = _alignment_trial(rec, stills, settings) if find_alignment else "not looked for"
+    fs = rec.upper_arm.fs_hz
+    stills, g_thr, a_thr = _still_windows(rec, settings.still, thresholds, fs)
+    trial = _alignment_trial(rec, stills, settings, fs) if find_alignment else "not looked for"
     if isinstance(trial, str):
         if not find_alignment:
             alignment_optional = True
