@@ -32,14 +32,15 @@ export const ENDPOINTS = {
   teams: (api) => all(api, "/teams"),
   saveRule: (api, teamId, limitNm, pct) => api.patch(`${V1}/teams/${teamId}`, { varus_limit_nm: limitNm, varus_baseline_pct: pct }),
   // live sessions (docs/live_api.md)
-  liveCreate: (api, athleteId, { setupId = null, ballMassKg = null } = {}) => api.post(`${V1}/live`, {
+  liveCreate: (api, athleteId, { setupId = null, ballMassKg = null, recordedAt = null } = {}) => api.post(`${V1}/live`, {
     ...(athleteId ? { athlete_id: Number(athleteId) } : {}),
     ...(setupId ? { setup_id: Number(setupId) } : {}),
     ...(ballMassKg ? { ball_mass_kg: Number(ballMassKg) } : {}),
+    ...(recordedAt ? { recorded_at: recordedAt } : {}),
   }),
-  // an athlete's sensor setups of one day (YYYY-MM-DD, the server's UTC date) and the sensors they name
+  // an athlete's sensor setups of one day (YYYY-MM-DD: the recording's own local day) and a sensor by id
   setupsOf: (api, athleteId, day) => all(api, "/setups", { athlete_id: athleteId, date: day }),
-  sensors: (api) => all(api, "/sensors"),
+  sensor: (api, id) => api.get(`${V1}/sensors/${id}`),
   liveList: async (api) => (await api.get(`${V1}/live`)).items,
   live: (api, id) => api.get(`${V1}/live/${id}`),
   liveEnd: (api, id) => api.post(`${V1}/live/${id}/end`, {}),

@@ -42,3 +42,12 @@ export const throwRow = (t) => `<tr class="link" data-id="${t.id}">
   <td class="num">${num(t.peak_ir_velocity_dps)}</td><td class="num">${num(t.peak_elbow_extension_dps)}</td><td class="num">${num(t.peak_pronation_dps)}</td>
   <td>${timingStrip(t.timing)}</td><td>${verdictPill(t.quality)}</td><td>${t.flagged ? '<span class="pill flag">flagged</span>' : ""}</td></tr>`;
 export const CHAIN_LEGEND = `<p class="legend small muted"><span><i style="background:var(--ext)"></i>elbow extension</span><span><i style="background:var(--ir)"></i>internal rotation</span><span><i style="background:var(--pro)"></i>pronation</span></p>`;
+
+// Now (or `d`) as ISO 8601 in this browser's time zone, with its offset: "2026-12-13T17:05:00-08:00". Its
+// first ten characters are the local calendar day (the day a sensor setup belongs to).
+export function localIso(d = new Date()) {
+  const off = -d.getTimezoneOffset();
+  const pad = (n) => String(Math.floor(Math.abs(n))).padStart(2, "0");
+  const local = new Date(d.getTime() + off * 60000).toISOString().slice(0, 19);
+  return `${local}${off >= 0 ? "+" : "-"}${pad(off / 60)}:${pad(off % 60)}`;
+}

@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { COLORS, plot, rollingBaseline } from "../charts.js";
 import { ENDPOINTS } from "../endpoints.js";
-import { date, esc, num, statusPill } from "../format.js";
+import { date, esc, localIso, num, statusPill } from "../format.js";
 
 // Who may start a live session for an athlete: the same people who may upload for them (staff only watch).
 const canGoLive = (user) => user.role !== "staff";
@@ -33,15 +33,17 @@ function trend(el, throws, key, title, unit, color, ctx) {
 // has no alignment trial of its own) and the ball, then start. Today's newest setup is preselected.
 async function goLiveForm(box, athleteId, button, ctx) {
   button.disabled = true;
-  const today = new Date().toISOString().slice(0, 10);  // the server compares setups with the UTC date
-  let setups = [], sensors = [];
+  const today = localIso().slice(0, 10);  // the session's day in this browser's zone: a setup's day
+  let setups = [], loadError = "";
   try {
-    [setups, sensors] = await Promise.all([ENDPOINTS.setupsOf(api, athleteId, today), ENDPOINTS.sensors(api).catch(() => [])]);
+    setups = await ENDPOINTS.setupsOf(api, athleteId, today);
   } catch (e) {
-    setups = [];
+    loadError = e.message;
   }
   setups.sort((a, b) => (a.created_at < b.created_at ? 1 : -1));
-  const serial = Object.fromEntries(sensors.map((s) => [s.id, s.serial]));
+  const ids = [...new Set(setups.flatMap((s) => [s.upper_arm_sensor_id, s.forearm_sensor_id]).filter((x) => x != null))];
+  const sensors = await Promise.all(ids.map((sid) => ENDPOINTS.sensor(api, sid).catch(() => null)));
+  const serial = Object.fromEntries(sensors.filter(Boolean).map((s) => [s.id, s.serial]));
   const sensorName = (sid) => (sid == null ? "—" : esc(serial[sid] || `sensor ${sid}`));
   const option = (s) => `<option value="${s.id}">Setup ${s.id}: upper arm ${sensorName(s.upper_arm_sensor_id)}, forearm ${sensorName(s.forearm_sensor_id)}${s.alignment ? " · alignment known" : ""}</option>`;
   box.innerHTML = `<form id="golive-form" class="card" novalidate>
@@ -49,6 +51,7 @@ async function goLiveForm(box, athleteId, button, ctx) {
       <p><label>Sensor setup of today <select id="golive-setup">
         ${setups.map(option).join("")}
         <option value="">none: the session starts with its own alignment trial</option></select></label></p>
+      ${loadError ? `<div class="error" id="golive-setups-err">Today's sensor setups could not be loaded (${esc(loadError)}); you can still start without one.</div>` : ""}
       <p class="small muted">A setup's sensor calibrations are applied to the stream; its alignment is used only if the
         session has no alignment trial of its own.</p>
       <p><label>Ball mass <input id="golive-ball" type="number" min="0" max="1" step="0.001" placeholder="none" style="width:7em"> kg</label>
@@ -60,14 +63,16 @@ async function goLiveForm(box, athleteId, button, ctx) {
   form.addEventListener("submit", async (ev) => {
     ev.preventDefault();
     const start = box.querySelector("#golive-start");
-    const ball = box.querySelector("#golive-ball").value.trim();
-    if (ball && !(Number(ball) >= 0 && Number(ball) <= 1)) {
+    const ballInput = box.querySelector("#golive-ball");
+    const ball = ballInput.value.trim();
+    if (ballInput.validity.badInput || (ball && !(Number(ball) >= 0 && Number(ball) <= 1))) {
       box.querySelector("#golive-err").innerHTML = `<div class="error">The ball mass is in kilograms, from 0 to 1 (a baseball: 0.145).</div>`;
       return;
     }
     start.disabled = true;
     try {
-      const live = await ENDPOINTS.liveCreate(api, athleteId, { setupId: box.querySelector("#golive-setup").value || null, ballMassKg: ball || null });
+      const live = await ENDPOINTS.liveCreate(api, athleteId, { setupId: box.querySelector("#golive-setup").value || null,
+                                                                ballMassKg: ball || null, recordedAt: localIso() });
       ctx.go(`#/live/${live.session.id}`);
     } catch (e) {
       box.querySelector("#golive-err").innerHTML = `<div class="error">Could not start a live session: ${esc(e.message)}</div>`;

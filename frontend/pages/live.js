@@ -64,7 +64,7 @@ function stateHtml(ls) {
     <p class="small muted">${esc(hint)}</p>
     <p>Source: <strong>${esc(source)}</strong> ${dev ? `<span class="pill ${dev[0]}">${esc(dev[1])}</span>` : ""}</p>
     ${ls.analysis ? `<p class="small">Analysis: ${esc(ls.analysis)}</p>` : ""}
-    ${ls.analysis === "waiting for the alignment trial" && ls.state === "streaming" ? `<p class="small muted" id="alignment-hint">Start with the alignment trial: 3 s still in the neutral posture (arm hanging, elbow straight, palm forward, facing the target), 5 straight-arm raises forward, then still again. The arm appears in the 3-D view and throws are analysed after it.</p>` : ""}
+    ${ls.state === "streaming" && ls.analysis && ls.analysis.startsWith("waiting for the alignment trial") ? `<p class="small muted" id="alignment-hint">Start with the alignment trial: 3 s still in the neutral posture (arm hanging, elbow straight, palm forward, facing the target), 5 straight-arm raises forward, then still again. The arm appears in the 3-D view and throws are analysed after it${ls.analysis.includes("setup") ? " — or, without a trial, from the first throw on with the sensor setup's alignment" : ""}.</p>` : ""}
     ${ls.last_error ? `<div class="error">${esc(ls.last_error)}</div>` : ""}`;
 }
 

@@ -31,9 +31,11 @@ def browser():
         b.close()
 
 
-def login(browser, server, email: str, password: str, height: int = 900):
-    """A new page logged in through the dashboard's login form."""
-    page = browser.new_page(viewport={"width": 1280, "height": height})
+def login(browser, server, email: str, password: str, height: int = 900, timezone_id: str | None = None):
+    """A new page logged in through the dashboard's login form (``timezone_id``: the browser's time zone,
+    e.g. "Pacific/Kiritimati"; default the machine's)."""
+    page = browser.new_page(viewport={"width": 1280, "height": height},
+                            **({"timezone_id": timezone_id} if timezone_id else {}))
     page.goto(f"{server.url}/#/login")
     page.fill("#email", email)
     page.fill("#password", password)

@@ -12,6 +12,7 @@ import re
 import threading
 import time
 from datetime import datetime, timezone
+from zoneinfo import ZoneInfo
 
 import httpx
 import numpy as np
@@ -52,8 +53,8 @@ def device_lines() -> list[bytes]:
     return list(recording_to_lines(sim.recording.upper_arm, sim.recording.forearm))
 
 
-def login(browser, server, email):
-    return log_in(browser, server, email, PASSWORD, height=1000)
+def login(browser, server, email, timezone_id=None):
+    return log_in(browser, server, email, PASSWORD, height=1000, timezone_id=timezone_id)
 
 
 def _cookie(page) -> str:
@@ -165,10 +166,12 @@ def test_a_coach_watches_throws_and_the_moving_arm_arrive_live(browser, server, 
     a = people["A"]
     coach = Api(server, "a-coach@test", PASSWORD)
     sensor = coach.ok("POST", "/sensors", 201, json={"team_id": a["team_id"], "serial": "IMU-UA-7"})
-    today = datetime.now(timezone.utc).date().isoformat()
+    # a coach far east of UTC (UTC+14): their day — the setup's — is often not the UTC date
+    zone = "Pacific/Kiritimati"
+    today = datetime.now(ZoneInfo(zone)).date().isoformat()
     setup = coach.ok("POST", "/setups", 201, json={"athlete_id": a["athlete"], "date": today,
                                                    "upper_arm_sensor_id": sensor["id"]})
-    page = login(browser, server, "a-coach@test")
+    page = login(browser, server, "a-coach@test", timezone_id=zone)
     page.goto(f"{server.url}/#/athletes/{a['athlete']}")
     page.wait_for_selector("#no-throws")  # nothing analysed yet: said so, no empty charts, no "-Infinity"
     assert "Infinity" not in page.inner_text(".kpis")
@@ -187,6 +190,8 @@ def test_a_coach_watches_throws_and_the_moving_arm_arrive_live(browser, server, 
     sid = int(re.search(r"#/live/(\d+)$", page.url).group(1))
     created = coach.ok("GET", f"/live/{sid}")
     assert created["session"]["setup_id"] == setup["id"] and created["ball_mass_kg"] == 0.145
+    assert abs(datetime.fromisoformat(created["session"]["recorded_at"].replace("Z", "+00:00"))
+               - datetime.now(timezone.utc)).total_seconds() < 120
     page.wait_for_selector("#state-title:has-text('Waiting for the sensors')")
     assert "No throws yet" in page.inner_text("#throws")
     page.evaluate("window.__same_page = true")          # a reload would drop it

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from throwlab.live.protocol import LineParser, recording_to_lines
-from throwlab.live.session import READY, WAITING, LiveAnalyzer, LiveSettings
+from throwlab.live.session import READY, WAITING, WAITING_OR_SETUP, LiveAnalyzer, LiveSettings
 from throwlab.motion.pipeline import PriorAlignment, analyze_session
 from throwlab.motion.recording import ArmRecording
 from throwlab.motion.simulate import SimulationSettings, simulate_session
@@ -124,6 +124,7 @@ def test_reused_alignment_without_a_trial():
     later = ArmRecording(rec.upper_arm.slice(i0, rec.upper_arm.n_samples), rec.forearm.slice(i0, rec.forearm.n_samples))
     offline = analyze_session(later, sim.athlete, prior=prior)
     live = LiveAnalyzer(sim.athlete, prior=prior)
+    assert live.status == WAITING_OR_SETUP  # the first fast motion decides: a trial, or the setup's alignment
     seen = feed_all(live, stream_of(later), float(later.t_s[-1] - later.t_s[0]))
     assert len(offline.throws) == 3 and live.alignment["upper_arm"]["source"] == "reused"
     assert_same_throws(seen, offline, 250.0)

@@ -354,9 +354,17 @@ def test_who_may_stream_and_what_is_refused(srv, admin, teams):
     setup = coach.ok("POST", "/setups", 201, json={"athlete_id": athlete["id"], "date": "2024-05-01"})
     r = coach.post("/live", json={"athlete_id": athlete["id"], "setup_id": setup["id"]})
     assert r.status_code == 422 and r.json()["field"] == "setup_id" and "2024-05-01" in r.json()["detail"]
+    # the day is the recording's own (its UTC offset kept): 2024-05-02 07:30 UTC is still the 1st in California
+    r = coach.post("/live", json={"athlete_id": athlete["id"], "setup_id": setup["id"],
+                                  "recorded_at": "2024-05-02T07:30:00Z"})
+    assert r.status_code == 422 and "recorded on 2024-05-02" in r.json()["detail"]
     assert coach.post("/live", json={"athlete_id": 999_999}).status_code == 404
     assert coach.post("/live", json={"athlete_id": athlete["id"], "colour": "red"}).status_code == 422
     assert admin.ok("GET", "/sessions", params={"limit": 500})["total"] == n_sessions
+    evening = coach.ok("POST", "/live", 201, json={"athlete_id": athlete["id"], "setup_id": setup["id"],
+                                                   "recorded_at": "2024-05-01T23:30:00-08:00"})
+    assert evening["session"]["setup_id"] == setup["id"] and evening["session"]["recorded_at"] == "2024-05-02T07:30:00Z"
+    coach.ok("POST", f"/live/{evening['session']['id']}/end", 202)
 
     # a live session is not analysed while it streams; an uploaded session is not a live one
     r = coach.post(f"/sessions/{sid}/reanalyze")

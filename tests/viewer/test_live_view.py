@@ -17,6 +17,7 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from throwlab.formats.results_json import session_to_dict
+from throwlab.live.session import WAITING_OR_SETUP
 from throwlab.motion.pipeline import analyze_session
 from throwlab.motion.simulate import SimulationSettings, simulate_session
 from throwlab.viewer.live_view import (
@@ -150,6 +151,8 @@ def test_the_status_line_says_what_a_coach_needs():
     assert "The arm appears after the alignment trial" in waiting
     assert "alignment" not in status_text({"state": "streaming", "analysis": "ready: throws are analysed as they end"},
                                           None, False)
+    with_setup = status_text({"state": "streaming", "analysis": WAITING_OR_SETUP}, None, False)
+    assert "or with the first throw (the setup's alignment)" in with_setup
     assert status_text({"state": "streaming"}, "Throw 1", True).startswith("**Session ended.**")
 
 

@@ -55,6 +55,8 @@ IMUS = ("upper_arm", "forearm")
 
 #: What :attr:`LiveAnalyzer.status` says, for people.
 WAITING = "waiting for the alignment trial"
+#: with a setup's alignment to fall back on: the first fast motion decides (a trial first is preferred)
+WAITING_OR_SETUP = "waiting for the alignment trial or the first throw (the setup's alignment)"
 READY = "ready: throws are analysed as they end"
 
 
@@ -133,7 +135,9 @@ class LiveAnalyzer:
 
     @property
     def status(self) -> str:
-        return READY if self._ctx is not None else WAITING
+        if self._ctx is not None:
+            return READY
+        return WAITING if self.prior is None else WAITING_OR_SETUP
 
     @property
     def alignment(self) -> dict | None:

@@ -35,7 +35,7 @@ from throwlab.store.db import to_utc_iso, utc_now_iso
 from .errors import Forbidden, Invalid, NotFound, ServiceError
 from .flags import apply_rules
 from .results import THROW_COLUMNS
-from .sensors import setup_calibration
+from .sensors import require_setup_of_the_day, setup_calibration
 from .scope import Scope
 from .throws import THROW_SELECT
 
@@ -260,13 +260,7 @@ def create_live(w: Any, scope: Scope, data_dir: Path, live_dir: Path, *, athlete
     when = to_utc_iso(recorded_at) if recorded_at is not None else utc_now_iso()
     athlete = _resolve_athlete(w, scope, athlete_id)
     if setup_id is not None:
-        setup = w.execute("SELECT * FROM sensor_setups WHERE id = ? AND athlete_id = ?",
-                          (setup_id, athlete["id"])).fetchone()
-        if setup is None:
-            raise NotFound(f"sensor setup {setup_id} not found for athlete {athlete['id']}", field="setup_id")
-        if setup["date"] != when[:10]:
-            raise Invalid(f"sensor setup {setup_id} is for {setup['date']}; this session is recorded on "
-                          f"{when[:10]} (a setup is reused only on its own day)", field="setup_id")
+        require_setup_of_the_day(w, setup_id, athlete["id"], recorded_at, field="setup_id")
     now = utc_now_iso()
     cur = w.execute("INSERT INTO sessions (athlete_id, setup_id, recorded_at, source, notes, digest, status, "
                     "upload_warnings, uploaded_by, created_at) VALUES (?, ?, ?, ?, ?, ?, 'live', '[]', ?, ?)",

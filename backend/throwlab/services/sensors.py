@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import sqlite3
-from datetime import date
+from datetime import date, datetime, timezone
 from typing import Any
 
 from throwlab.formats.errors import InputError
@@ -126,6 +126,24 @@ def list_setups(db: Any, scope: Scope, limit: int, offset: int, athlete_id: int 
     rows = db.execute(f"SELECT s.* FROM sensor_setups s WHERE {where} ORDER BY s.date DESC, s.id DESC "
                       f"LIMIT ? OFFSET ?", (*params, limit, offset)).fetchall()
     return rows, total
+
+
+def require_setup_of_the_day(db: Any, setup_id: int, athlete_id: int, recorded_at: datetime | None,
+                             field: str | None = None) -> Any:
+    """The athlete's sensor setup ``setup_id`` if it is for the day the session was recorded: that day is
+    ``recorded_at``'s own calendar date as the client sent it (its UTC offset kept: a coach's evening is still
+    their day; a naive time counts as UTC), or today in UTC without ``recorded_at``.
+
+    Raises NotFound (no such setup for the athlete), Invalid (a setup of another day)."""
+    setup = db.execute("SELECT * FROM sensor_setups WHERE id = ? AND athlete_id = ?", (setup_id, athlete_id)).fetchone()
+    extra = {"field": field} if field else {}
+    if setup is None:
+        raise NotFound(f"sensor setup {setup_id} not found for athlete {athlete_id}", **extra)
+    day = (recorded_at.date() if recorded_at is not None else datetime.now(timezone.utc).date()).isoformat()
+    if setup["date"] != day:
+        raise Invalid(f"sensor setup {setup_id} is for {setup['date']}; this session is recorded on {day} (a setup "
+                      f"is reused only on its own day)", **extra)
+    return setup
 
 
 def setup_calibration(db: Any, upper_arm_sensor_id: int | None, forearm_sensor_id: int | None) -> dict | None:

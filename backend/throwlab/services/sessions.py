@@ -18,7 +18,7 @@ from throwlab.store.db import Database, to_utc_iso, utc_now_iso
 
 from .errors import Conflict, Invalid, NotFound, Unavailable, UnsupportedFile
 from .scope import Scope
-from .sensors import setup_calibration
+from .sensors import require_setup_of_the_day, setup_calibration
 
 #: File types accepted as separate bundle files (the sensor CSVs, session.json / calibration.json, notes).
 BUNDLE_FILE_SUFFIXES = (".csv", ".json", ".txt")
@@ -168,13 +168,7 @@ async def upload_session(db: Database, runner: Any, scope: Scope, *, athlete_id:
                 aid = ids[0]
             athlete = scope.require_upload(r, aid)
             if setup_id is not None:
-                setup = r.execute("SELECT * FROM sensor_setups WHERE id = ? AND athlete_id = ?",
-                                  (setup_id, aid)).fetchone()
-                if setup is None:
-                    raise NotFound(f"sensor setup {setup_id} not found for athlete {aid}")
-                if setup["date"] != when[:10]:
-                    raise Invalid(f"sensor setup {setup_id} is for {setup['date']}; this session was recorded on "
-                                  f"{when[:10]} (a setup is reused only on its own day)")
+                require_setup_of_the_day(r, setup_id, aid, recorded_at)
             return athlete
 
     athlete = await asyncio.to_thread(resolve)

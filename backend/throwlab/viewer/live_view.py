@@ -38,7 +38,7 @@ from typing import Any, AsyncIterator, Callable, Protocol
 
 import numpy as np
 
-from throwlab.live.session import WAITING
+from throwlab.live.session import WAITING, WAITING_OR_SETUP
 from throwlab.services.errors import ServiceError
 from throwlab.services.scope import Scope
 
@@ -241,9 +241,12 @@ def status_text(snapshot: dict | None, last_throw: str | None, ended: bool) -> s
     n = (snapshot or {}).get("throws")
     if n is not None:
         line += f" · {n} throw{'s' if n != 1 else ''}"
-    if state == "streaming" and (snapshot or {}).get("analysis") == WAITING:
+    analysis = (snapshot or {}).get("analysis")
+    if state == "streaming" and analysis == WAITING:
         line += ("  \nThe arm appears after the alignment trial: 3 s still in the neutral posture, 5 straight-arm "
                  "raises forward, still again")
+    elif state == "streaming" and analysis == WAITING_OR_SETUP:
+        line += "  \nThe arm appears after the alignment trial, or with the first throw (the setup's alignment)"
     if last_throw:
         line += f"  \nLast: {last_throw}"
     return line
