@@ -463,9 +463,11 @@ class LiveCreate(BaseModel):
 
     model_config = ConfigDict(extra="forbid")
     athlete_id: int | None = Field(None, description="whose session (a player: defaults to themselves)")
-    setup_id: int | None = Field(None, description="a sensor setup of the same day (its alignment is reused "
-                                                   "when the stream has no alignment trial)")
-    recorded_at: datetime | None = Field(None, description="when the recording starts (default: now)")
+    setup_id: int | None = Field(None, description="a sensor setup of the same day (its sensors' calibrations "
+                                                   "are applied; its alignment is reused when the stream has no "
+                                                   "alignment trial)")
+    recorded_at: datetime | None = Field(None, description="when the recording starts (default: now); send it with "
+                                                           "your UTC offset: its calendar day is the setup's day")
     notes: str = Field("", max_length=10_000)
     ball_mass_kg: float = Field(0.0, ge=0.0, le=1.0, description="a ball at the hand until release (a baseball: "
                                                                  "0.145); 0 = no ball")

@@ -29,7 +29,8 @@ async def upload_session(
                                                                    "forearm.csv, optionally session.json, …")] = None,
         athlete_id: Annotated[int | None, Form(description="whose session (a player: defaults to themselves)")] = None,
         recorded_at: Annotated[datetime | None, Form(description="when it was recorded (default: now)")] = None,
-        setup_id: Annotated[int | None, Form(description="a sensor setup of that day")] = None,
+        setup_id: Annotated[int | None, Form(description="a sensor setup of that day (recorded_at's own calendar "
+                                                         "day, its UTC offset kept; today in UTC without it)")] = None,
         notes: Annotated[str, Form()] = "") -> UploadResult:
     """Upload a session; answers at once (202) with the session and its analysis job (poll ``/jobs/{id}``).
 
