@@ -67,3 +67,19 @@ def test_series_times_vector_and_constant_equal_einsum_and_matmul():
     g.add_transform("seg", "imu", C)
     np.testing.assert_allclose(g.rotation("g", "seg"), R[:, 0] @ C.T, rtol=0, atol=1e-15)
     np.testing.assert_allclose(g.rotation("seg", "g"), C @ np.swapaxes(R[:, 0], 1, 2), rtol=0, atol=1e-15)
+
+
+def test_gyro_attitudes_of_two_imus_in_one_pass_equal_each_on_its_own():
+    """Without a magnetometer both IMUs are propagated together (one strapdown per gap): as on their own."""
+    from scipy.spatial.transform import Rotation
+
+    from throwlab.motion.pipeline import _gyro_attitudes_at_stills
+
+    imus, trim = (_imu(seed=5), _imu(seed=6)), 25
+    imus = (imus[0], ImuRecording(imus[0].t_s, imus[1].gyr_rps, imus[1].acc_mps2))  # one clock
+    stills = (Window(0, 400), Window(700, 1000), Window(1500, 1900), Window(2600, 3000))
+    R_first = tuple(Rotation.random(2, random_state=7).as_matrix())
+    both = _gyro_attitudes_at_stills(tuple(_still_means(i, stills, trim) for i in imus), stills, R_first)
+    for k, imu in enumerate(imus):
+        np.testing.assert_allclose(np.stack(both[k]), np.stack(gyro_attitudes_at_stills(imu, stills, R_first[k], trim)),
+                                   rtol=0, atol=1e-13)

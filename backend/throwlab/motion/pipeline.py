@@ -8,7 +8,7 @@ trajectory → quality. Every stage is a module of its own; this one only wires 
 from __future__ import annotations
 
 import functools
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import numpy as np
@@ -133,22 +133,43 @@ def gyro_attitudes_at_stills(imu: ImuRecording, stills: tuple[Window, ...], R_fi
                              trim: int) -> list[np.ndarray]:
     """R_g_imu (3, 3) in each still window, propagated by the gyroscope from ``R_first`` in ``stills[0]``
     and re-levelled by the accelerometer in every still (heading kept, tilt from gravity)."""
-    return _gyro_attitudes_at_stills(_still_means(imu, stills, trim), stills, R_first)
+    return _gyro_attitudes_at_stills((_still_means(imu, stills, trim),), stills, (R_first,))[0]
 
 
-def _gyro_attitudes_at_stills(means: _StillMeans, stills: tuple[Window, ...], R_first: np.ndarray
-                              ) -> list[np.ndarray]:
-    """:func:`gyro_attitudes_at_stills` with the still means of the session."""
-    imu = means.imu
-    out = [R_first]
+def _gyro_attitudes_at_stills(means: tuple[_StillMeans, ...], stills: tuple[Window, ...],
+                              R_first: tuple[np.ndarray, ...]) -> list[list[np.ndarray]]:
+    """:func:`gyro_attitudes_at_stills` for several IMUs on one clock (each with its session still means and
+    (3, 3) start attitude) at once: one strapdown call per gap between stills for all of them, each IMU
+    exactly as on its own. Returns one list of (3, 3) per IMU."""
+    t_s = means[0].imu.t_s
+    out = [[R] for R in R_first]
     for a, b in zip(stills[:-1], stills[1:]):
         i0, i1 = a.i1 - 1, b.i0 + 1
-        gyr = imu.gyr_rps[i0:i1] - _bias_series(means, a, b, i0, i1)
-        R_pred = strapdown(imu.t_s[i0:i1], gyr, out[-1])[-1]
-        up = means.of("acc_mps2", b)
-        h_imu, h_g = _horizontal_pair(R_pred, up)
-        out.append(triad(up, h_imu, UP, h_g))
+        gyr = np.stack([m.imu.gyr_rps[i0:i1] - _bias_series(m, a, b, i0, i1) for m in means], axis=1)
+        R_pred = strapdown(t_s[i0:i1], gyr, np.stack([o[-1] for o in out]))[-1]      # (k, 3, 3)
+        for m, o, R in zip(means, out, R_pred):
+            up = m.of("acc_mps2", b)
+            h_imu, h_g = _horizontal_pair(R, up)
+            o.append(triad(up, h_imu, UP, h_g))
     return out
+
+
+def _with_gyro_headings(ctx: dict[str, "_ImuContext"], stills: tuple[Window, ...],
+                        R_first: dict[str, np.ndarray | None]) -> dict[str, "_ImuContext"]:
+    """The contexts with their gyroscope-propagated attitudes at the stills: computed only when a throw
+    needs them (no usable magnetometer), then for every IMU that has a start attitude ``R_first`` in
+    ``stills[0]`` in one pass (both IMUs share the clock); the others get none."""
+    names = tuple(n for n in ctx if R_first[n] is not None)
+
+    @functools.cache
+    def headings() -> dict[str, dict[int, np.ndarray]]:
+        Rs = _gyro_attitudes_at_stills(tuple(ctx[n].means for n in names), stills, tuple(R_first[n] for n in names))
+        return {n: {w.i0: R for w, R in zip(stills, R_n)} for n, R_n in zip(names, Rs)}
+
+    def of(name: str) -> Callable[[], dict[int, np.ndarray] | None]:
+        return (lambda: headings()[name]) if name in names else (lambda: None)
+
+    return {n: replace(c, gyro_R_at_still=of(n)) for n, c in ctx.items()}
 
 
 @dataclass(frozen=True)
@@ -159,7 +180,7 @@ class _ImuContext:
     means: _StillMeans                    # still means over the layout's still windows
     alignment: Alignment
     mag_ref_g: np.ndarray | None
-    gyro_R_at_still: Callable[[], dict[int, np.ndarray] | None]   # lazily: only without a usable magnetometer
+    gyro_R_at_still: Callable[[], dict[int, np.ndarray] | None] = lambda: None  # see _with_gyro_headings
 
 
 def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings
@@ -374,20 +395,15 @@ def _context_from_trial(name: str, imu: ImuRecording, layout: SessionLayout, set
         float(np.linalg.norm(means.of("mag_ut", layout.neutral))) > 1.0  # µT: a live magnetometer
     # in the neutral posture R_g_seg = I, so R_g_imu = R_seg_imu (ERRATA §3.4.1)
     mag_ref = al.R_seg_imu @ means.of("mag_ut", layout.neutral) if use_mag else None
-    stills = layout.stills[layout.stills.index(layout.neutral):]
-
-    @functools.cache
-    def gyro_heading() -> dict[int, np.ndarray]:
-        return {w.i0: R for w, R in zip(stills, _gyro_attitudes_at_stills(means, stills, al.R_seg_imu))}
-
-    return _ImuContext(imu, means, al, mag_ref, gyro_heading)
+    return _ImuContext(imu, means, al, mag_ref)
 
 
 def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", mirrored: bool,
-                        layout: SessionLayout, trim: int) -> _ImuContext:
+                        layout: SessionLayout, trim: int) -> tuple[_ImuContext, np.ndarray | None]:
     """An earlier alignment and magnetic reference (same sensors, same day). The heading comes from the
     magnetometer, or — when the prior also knows the attitude in this recording's first still
-    (``R_g_imu_start``: a live session's later stretch) — from the gyroscope propagated from there."""
+    (``R_g_imu_start``: a live session's later stretch, returned too) — from the gyroscope propagated from
+    there."""
     R = np.asarray(prior.R_seg_imu[name], dtype=float)
     m = prior.magnetic_reference_g_ut.get(name)
     R_start = (prior.R_g_imu_start or {}).get(name)
@@ -402,16 +418,8 @@ def _context_from_prior(name: str, imu: ImuRecording, prior: "PriorAlignment", m
         R = mirror_rotation(R)
         m = None if m is None else mirror_points(m)
         R_start = None if R_start is None else mirror_rotation(R_start)
-    stills = layout.stills
-    means = _still_means(imu, stills, trim)
-    if R_start is None:
-        return _ImuContext(imu, means, Alignment(R, float("nan"), float("nan"), float("nan")), m, lambda: None)
-
-    @functools.cache
-    def gyro_heading() -> dict[int, np.ndarray]:
-        return {w.i0: Rs for w, Rs in zip(stills, _gyro_attitudes_at_stills(means, stills, R_start))}
-
-    return _ImuContext(imu, means, Alignment(R, float("nan"), float("nan"), float("nan")), m, gyro_heading)
+    return _ImuContext(imu, _still_means(imu, layout.stills, trim),
+                       Alignment(R, float("nan"), float("nan"), float("nan")), m), R_start
 
 
 @dataclass(frozen=True)
@@ -462,12 +470,16 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if layout.neutral is not None:
         ctx = {name: _context_from_trial(name, imu, layout, settings, trim, warnings)
                for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
+        ctx = _with_gyro_headings(ctx, layout.stills[layout.stills.index(layout.neutral):],
+                                  {name: c.alignment.R_seg_imu for name, c in ctx.items()})
         source = "alignment trial"
     else:
         if prior is None:
             raise AnalysisError("the layout has no alignment trial and no earlier alignment was given")
-        ctx = {name: _context_from_prior(name, imu, prior, mirrored, layout, trim)
-               for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
+        found = {name: _context_from_prior(name, imu, prior, mirrored, layout, trim)
+                 for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))}
+        ctx = _with_gyro_headings({name: c for name, (c, _) in found.items()}, layout.stills,
+                                  {name: R_start for name, (_, R_start) in found.items()})
         source = "reused"
         warnings.append("no alignment trial in this session: the alignment of an earlier session with the same "
                         "sensor setup was reused")
