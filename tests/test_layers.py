@@ -31,9 +31,11 @@ def _imports() -> dict[str, dict[str, list[str]]]:
             if isinstance(node, ast.ImportFrom):
                 if node.level:  # relative: resolve against the file's package
                     base = ("throwlab", *rel[:-1])[:len(rel) + 1 - node.level]
-                    names = [".".join((*base, *([node.module] if node.module else [])))]
+                    module = ".".join((*base, *([node.module] if node.module else [])))
                 else:
-                    names = [node.module or ""]
+                    module = node.module or ""
+                # "from throwlab import api" / "from .. import services" name packages in the imported names
+                names = [f"{module}.{a.name}" for a in node.names] if module == "throwlab" else [module]
             elif isinstance(node, ast.Import):
                 names = [a.name for a in node.names]
             else:
@@ -52,6 +54,19 @@ def test_the_analysis_core_formats_and_live_code_import_no_server_parts():
     for package, allowed in ALLOWED.items():
         extra = {dep: where for dep, where in imports.get(package, {}).items() if dep not in allowed}
         assert not extra, f"throwlab.{package} may import only {sorted(allowed) or 'nothing else'}: {extra}"
+
+
+def test_the_scan_sees_every_form_of_import(tmp_path, monkeypatch):
+    """``import throwlab.api``, ``from throwlab import api``, ``from .. import api`` and ``from ..api import x``
+    all count as importing the API package."""
+    pkg = tmp_path / "throwlab"
+    (pkg / "live").mkdir(parents=True)
+    forms = ["import throwlab.api.main", "from throwlab import api", "from .. import api", "from ..api import x",
+             "def f():\n    from throwlab.api import live_hub"]
+    for k, form in enumerate(forms):
+        (pkg / "live" / f"m{k}.py").write_text(form + "\n")
+    monkeypatch.setattr(__import__(__name__, fromlist=["PACKAGE"]), "PACKAGE", pkg)
+    assert sorted(_imports()["live"]["api"]) == sorted(f"live/m{k}.py:{1 + (k == 4)}" for k in range(len(forms)))
 
 
 def test_only_the_server_entry_points_import_the_api_package():
