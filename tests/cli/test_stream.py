@@ -69,6 +69,7 @@ def test_outbox_resends_exactly_what_the_server_lost(seed, spill):
     rng = random.Random(seed)
     lines = [f"upper_arm,{i},{i / 1000:.6f},1,2,3,4,5,6\n".encode() for i in range(3000)]
     copy = bytearray()  # the local copy (--save): data and markers, as LocalCopy writes them
+    copy_fails_at = rng.choice([None, 20_000, 60_000]) if spill else None  # stream bytes when the copy stops
     outbox = Outbox(acked=0, read_back=(lambda p, n: bytes(copy[p:p + n])) if spill else None, max_memory_bytes=700)
     most = 0
     expected = bytearray()       # the stream as the server must end up holding it
@@ -83,15 +84,19 @@ def test_outbox_resends_exactly_what_the_server_lost(seed, spill):
             i += n
             if rng.random() < 0.05:
                 chunk = chunk[:rng.randint(1, len(chunk) - 1)]
-            outbox.add_data(chunk, len(copy))
-            copy += chunk
+            if copy_fails_at is not None and len(expected) >= copy_fails_at:  # a full disk: no more copying
+                outbox.add_data(chunk, None)
+            else:
+                outbox.add_data(chunk, len(copy))
+                copy += chunk
             expected += chunk
             most = max(most, outbox.memory_bytes - len(chunk))
         elif r < 0.56:  # the device goes or comes back
             state = rng.choice(["connected", "disconnected"])
             outbox.add_device(state, "test")
             expected += DEVICE_MARKER[:marker_size(state)]
-            copy += DEVICE_MARKER[:marker_size(state)]
+            if copy_fails_at is None or len(expected) < copy_fails_at:
+                copy += DEVICE_MARKER[:marker_size(state)]
         elif r < 0.85:  # the sender runs
             _server_apply(outbox.take(max_frame=rng.choice([64, 512, 4096]), max_total=rng.choice([300, 1 << 22])),
                           stored, frame_ends)
@@ -108,7 +113,7 @@ def test_outbox_resends_exactly_what_the_server_lost(seed, spill):
     _server_apply(outbox.take(4096), stored, frame_ends)
     assert bytes(stored) == bytes(expected)
     assert not outbox.warnings
-    if spill:  # bounded: what one add brings on top of the cap
+    if spill and copy_fails_at is None:  # bounded: what one add brings on top of the cap
         assert most <= 700
     else:
         assert most > 700  # (the scenario does hold more than the cap unacknowledged)
