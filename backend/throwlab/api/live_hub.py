@@ -87,9 +87,10 @@ IMUS = ("upper_arm", "forearm")
 COALESCED = ("pose", "status")
 
 def _json_bytes(obj: dict) -> bytes:
-    """A throw's contract JSON (~1 MB at 1 kHz): orjson writes it ~5× faster than json (same values),
-    which matters for the ≤ 100 ms from a throw's end to it being visible."""
-    return orjson.dumps(obj)
+    """A throw's contract JSON (~1 MB at 1 kHz) from ``throw_to_dict(arrays=True)``: orjson writes the numpy
+    series directly, the same text as json of the lists, several times sooner — which matters for the
+    ≤ 100 ms from a throw's end to it being visible."""
+    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 WEBSOCKET = "websocket"
@@ -591,7 +592,7 @@ class LiveRun:
         for th in throws:
             if th.index in self.stored_idx:
                 continue
-            d = throw_to_dict(th)
+            d = throw_to_dict(th, arrays=True)
             docs[int(th.index)] = d
             rows.append(ThrowRow(throw_metrics(d), zlib.compress(_json_bytes(d), RESULT_ZLIB_LEVEL)))
         if not rows:

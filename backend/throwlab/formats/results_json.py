@@ -21,8 +21,11 @@ ROTATION_KEYS = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow
                  "forearm_pn_sn": "forearm_pn_sn_dps"}
 
 
-def _r(x: np.ndarray, decimals: int) -> list:
-    return np.round(np.asarray(x, dtype=float), decimals).tolist()
+def _r(x: np.ndarray, decimals: int, arrays: bool = False) -> list | np.ndarray:
+    """``x`` rounded: a (nested) list, or with ``arrays`` a C-contiguous float64 array holding the same values
+    (orjson's ``OPT_SERIALIZE_NUMPY`` writes it to the same JSON text without a Python float per value)."""
+    r = np.round(np.asarray(x, dtype=float), decimals)
+    return np.ascontiguousarray(r) if arrays else r.tolist()
 
 
 def _f(x: float, decimals: int) -> float | None:
@@ -38,44 +41,47 @@ def _wxyz(R: np.ndarray) -> np.ndarray:
     return q
 
 
-def kinetics_to_dict(th: ThrowResult) -> dict:
+def kinetics_to_dict(th: ThrowResult, arrays: bool = False) -> dict:
     """The contract's ``kinetics``: six series on ``time_s`` (magnitudes in N and N·m, the varus and
     internal-rotation torques signed), ``peaks`` (value and time of each maximum, and of each rotation rate),
-    and the global-frame vectors the 3-D view draws as arrows."""
+    and the global-frame vectors the 3-D view draws as arrows. ``arrays``: see :func:`throw_to_dict`."""
     L = th.loads
-    out: dict = {k: _r(v, 3) for k, v in load_series(L).items()}
+    out: dict = {k: _r(v, 3, arrays) for k, v in load_series(L).items()}
     out["peaks"] = {k: {"value": round(p.value, 3), "time_s": round(p.time_s, 6)} for k, p in th.peaks.items()}
-    out["vectors_g"] = {"elbow_force_n": _r(L.elbow_force_g_n, 2), "elbow_torque_nm": _r(L.elbow_torque_g_nm, 3),
-                        "shoulder_force_n": _r(L.shoulder_force_g_n, 2),
-                        "shoulder_torque_nm": _r(L.shoulder_torque_g_nm, 3)}
+    out["vectors_g"] = {"elbow_force_n": _r(L.elbow_force_g_n, 2, arrays),
+                        "elbow_torque_nm": _r(L.elbow_torque_g_nm, 3, arrays),
+                        "shoulder_force_n": _r(L.shoulder_force_g_n, 2, arrays),
+                        "shoulder_torque_nm": _r(L.shoulder_torque_g_nm, 3, arrays)}
     out["release_s"] = None if th.release_s is None else round(th.release_s, 6)
     return out
 
 
-def throw_to_dict(th: ThrowResult) -> dict:
-    """One throw in the output contract."""
+def throw_to_dict(th: ThrowResult, arrays: bool = False) -> dict:
+    """One throw in the output contract. With ``arrays`` the per-sample series are rounded numpy arrays
+    instead of lists (same values; for orjson with ``OPT_SERIALIZE_NUMPY``, which writes the same JSON
+    ~5× sooner, without millions of Python floats — the live path's ≤ 100 ms)."""
     q = th.quality
     return {
         "index": th.index,
         "start_s": round(th.start_s, 6),
         "end_s": round(th.end_s, 6),
-        "time_s": _r(th.t_s, 6),
-        "rotations_dps": {k: _r(getattr(th.rates, a), 3) for k, a in ROTATION_KEYS.items()},
-        "elbow_angle_deg": _r(th.rates.elbow_angle_deg, 3),
+        "time_s": _r(th.t_s, 6, arrays),
+        "rotations_dps": {k: _r(getattr(th.rates, a), 3, arrays) for k, a in ROTATION_KEYS.items()},
+        "elbow_angle_deg": _r(th.rates.elbow_angle_deg, 3, arrays),
         "timing": {k: (None if lobe is None else {
             "start_s": round(lobe.start_s, 6), "end_s": round(lobe.end_s, 6), "peak_s": round(lobe.peak_s, 6),
             "peak_dps": round(lobe.peak_dps, 3), "open_start": lobe.open_start, "open_end": lobe.open_end})
             for k, lobe in th.timing.items()},
         "trajectory_m": {
-            "shoulder": _r(th.path.p_shoulder_g, 5),
-            "elbow": _r(th.path.p_elbow_g, 5),
-            "wrist": _r(th.path.p_wrist_g, 5),
-            "upper_arm_imu": _r(th.path.p_imu_um_g, 5),
-            "forearm_imu": _r(th.path.p_imu_fm_g, 5),
+            "shoulder": _r(th.path.p_shoulder_g, 5, arrays),
+            "elbow": _r(th.path.p_elbow_g, 5, arrays),
+            "wrist": _r(th.path.p_wrist_g, 5, arrays),
+            "upper_arm_imu": _r(th.path.p_imu_um_g, 5, arrays),
+            "forearm_imu": _r(th.path.p_imu_fm_g, 5, arrays),
         },
-        "attitude_wxyz": {"upper_arm": _r(_wxyz(th.R_g_um), 6), "forearm": _r(_wxyz(th.R_g_fm), 6)},
+        "attitude_wxyz": {"upper_arm": _r(_wxyz(th.R_g_um), 6, arrays), "forearm": _r(_wxyz(th.R_g_fm), 6, arrays)},
         "peak_forearm_speed_dps": round(th.peak_forearm_speed_dps, 3),
-        "kinetics": kinetics_to_dict(th),
+        "kinetics": kinetics_to_dict(th, arrays),
         "quality": {
             "verdict": q.verdict, "reasons": list(q.reasons), "problems": list(q.reasons[:q.n_bad]),
             "notes": list(q.reasons[q.n_bad:]), "dropped_samples": q.dropped_samples,

@@ -41,9 +41,9 @@ def release_time_s(throw: dict) -> float | None:
 def arm_slot_deg(throw: dict) -> float | None:
     """The arm slot (module docstring) of a contract throw, degrees; None without a release time."""
     t_rel = release_time_s(throw)
-    t = throw.get("time_s") or []
+    t = throw.get("time_s")  # a list, or a numpy array (results_json.throw_to_dict(arrays=True))
     traj = throw.get("trajectory_m") or {}
-    if t_rel is None or not t or "elbow" not in traj or "wrist" not in traj:
+    if t_rel is None or t is None or len(t) == 0 or "elbow" not in traj or "wrist" not in traj:
         return None
     i = min(max(bisect.bisect_left(t, t_rel), 0), len(t) - 1)
     if i > 0 and abs(t[i - 1] - t_rel) < abs(t[i] - t_rel):
