@@ -75,7 +75,7 @@ local copy: with --save DIR the stream is also kept on this machine, as a sessio
 the server's stream file from this run on; DIR/session.json, the athlete's body and the ball mass;
 DIR/calibration.json, the setup's sensor calibrations if any). If the server is lost for good: throwlab
 analyze DIR, or upload DIR's files for the athlete (a session without its own alignment trial needs its
-sensor setup: upload it with that setup). While the server is
+sensor setup: upload it through the API with setup_id and the session's recorded_at). While the server is
 away, what it has not stored is held in memory (about 12 MB a minute at 1 kHz) — with --save at most 32 MB
 of it, the newest; the rest is read back from DIR when the server returns.
 
@@ -508,6 +508,7 @@ class Streamer:
         self._warned = 0
         self._catch_up = None             # the task printing throws stored while the websocket was down
         self._copy: LocalCopy | None = None
+        self._copy_failure_told = False
 
     @property
     def n_throws(self) -> int:
@@ -585,15 +586,18 @@ class Streamer:
         """Append to the local copy; where it starts there, or None (no copy, or it failed: the stream goes on
         to the server, and these bytes stay in memory until it has them)."""
         copy = self._copy
-        if copy is None or copy.failed is not None:
+        if copy is None:
             return None
-        try:
-            return copy.append(data)
-        except OSError as exc:
-            copy.failed = f"{type(exc).__name__}: {exc}"
+        if copy.failed is None:
+            try:
+                return copy.append(data)
+            except OSError as exc:
+                copy.failed = f"{type(exc).__name__}: {exc}"
+        if not self._copy_failure_told:  # here, or in its fsync thread
+            self._copy_failure_told = True
             self.con.err(f"throwlab: error: the local copy in {copy.folder}/ stopped ({copy.failed}); it holds the "
-                         f"stream up to here, and streaming to the server goes on")
-            return None
+                         f"stream up to about here, and streaming to the server goes on")
+        return None
 
     async def _open_copy(self, client, live: dict) -> "LocalCopy":
         session = live["session"]
@@ -610,7 +614,7 @@ class Streamer:
                                                 params={"limit": 1})
                         if page.get("items"):
                             calibration[imu] = page["items"][0]["calibration"]
-            except Refused as exc:  # the copy is still worth keeping
+            except (Refused, ConnectionError) as exc:  # the copy is still worth keeping
                 calibration = {}
                 self.con.err(f"throwlab: the setup's sensor calibrations could not be read ({exc}); the local copy "
                              f"has no {LocalCopy.CALIBRATION}")
@@ -650,8 +654,12 @@ class Streamer:
             if live.get("state") == "ended":
                 raise Refused(f"live session {self.s.resume} has ended; start a new one (without --resume)")
             return live
+        from datetime import datetime
+
         body = {k: v for k, v in (("athlete_id", self.s.athlete_id), ("setup_id", self.s.setup_id),
                                   ("ball_mass_kg", self.s.ball_mass_kg)) if v is not None}
+        # this machine's local time with its UTC offset: its calendar day is the day a sensor setup is for
+        body["recorded_at"] = datetime.now().astimezone().isoformat(timespec="seconds")
         return await self._http(client, "POST", "/live", json=body)
 
     async def _catch_up_throws(self, client) -> None:

@@ -183,6 +183,11 @@ def test_a_restarted_server_opens_the_serial_port_again_by_itself(tmp_path, port
         other = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
         r = admin.post(f"/live/{other}/serial", json={"port": str(link)})  # one session per port
         assert r.status_code == 409 and f"already streaming into live session {sid}" in r.json()["detail"]
+        alias = ports / "ttyALIAS"  # another name of the same device (as /dev/serial/by-id/… is of /dev/ttyUSB0)
+        alias.symlink_to(link)
+        r = admin.post(f"/live/{other}/serial", json={"port": str(alias)})
+        assert r.status_code == 409 and f"already streaming into live session {sid}" in r.json()["detail"]
+        alias.unlink()
         srv.kill()
         srv.extra_env["THROWLAB_LIVE_SERIAL_PORTS"] = "/dev/ttyUSB*"
         srv.start()

@@ -127,6 +127,12 @@ class StreamClosed(ServiceError):
 # ------------------------------------------------------------------------------------------ pure helpers
 
 
+def serial_device(port: str) -> str:
+    """The device a port path names, symlinks resolved (/dev/serial/by-id/… and /dev/ttyUSB0 may be one
+    device); the path itself when it does not exist (yet)."""
+    return os.path.realpath(port)
+
+
 def stats_dict(st: ParseStats | None, received_bytes: int, t_last_s: float | None) -> dict:
     """The contract's ``Stats`` object (docs/live_api.md) of a stream's running counts."""
     if st is None:
@@ -323,6 +329,7 @@ class LiveRun:
         self.finished = False
         self._serial: tuple[SerialSource, threading.Event, threading.Thread] | None = None
         self.serial_port: str | None = None  # the port of the running server-side serial source
+        self.serial_device: str | None = None  # the device it is (symlinks resolved: one session per device)
         self._lock = threading.Lock()
         self._stopping = False
         self._last_pose = 0.0
@@ -438,12 +445,12 @@ class LiveRun:
                     log.exception("live session %s: forgetting its failed serial source failed", self.session_id)
             finally:
                 self.detach(label)
-                if self.serial_port == port:
-                    self.serial_port = None
+                if self._serial is not None and self._serial[2] is threading.current_thread():
+                    self._serial, self.serial_port, self.serial_device = None, None, None
 
         thread = threading.Thread(target=target, daemon=True, name=f"throwlab-serial-{self.session_id}")
         self._serial = (source, stop, thread)
-        self.serial_port = port
+        self.serial_port, self.serial_device = port, serial_device(port)
         thread.start()
 
     def stop_serial(self, timeout_s: float = 5.0) -> bool:
@@ -454,10 +461,11 @@ class LiveRun:
         _source, stop, thread = serial
         stop.set()
         thread.join(timeout_s)
-        if thread.is_alive():
-            log.error("live session %s: the serial thread did not stop within %.0f s", self.session_id, timeout_s)
-        self._serial = None
-        self.serial_port = None
+        if thread.is_alive():  # still holds the port (e.g. waiting to queue bytes it read): it stays "in use"
+            log.error("live session %s: the serial thread did not stop within %.0f s; it ends when its last "
+                      "bytes are queued", self.session_id, timeout_s)
+        elif self._serial is serial:
+            self._serial, self.serial_port, self.serial_device = None, None, None
         return True
 
     # ------------------------------------------------------------------------------------------ worker
@@ -932,8 +940,11 @@ class LiveHub:
         websocket taking over a session forgets a serial source remembered for it."""
         run = await self.open_run(session_id)
         run.attach(kind, label)
-        if kind == WEBSOCKET:
-            await asyncio.to_thread(self._remember_serial, session_id, None, None)
+        if kind == WEBSOCKET:  # best effort: a failure here must not leave the websocket attached unanswered
+            try:
+                await asyncio.to_thread(self._forget_serial_if_remembered, session_id)
+            except Exception:
+                log.exception("live session %s: forgetting its remembered serial source failed", session_id)
         return run
 
     def detach(self, run: LiveRun, label: str = WEBSOCKET) -> None:
@@ -952,7 +963,8 @@ class LiveHub:
             return run
 
     async def _start_serial(self, session_id: int, port: str, baudrate: int) -> LiveRun:
-        other = next((r for r in self._runs.values() if r.serial_port == port and r.session_id != session_id
+        device = serial_device(port)
+        other = next((r for r in self._runs.values() if r.serial_device == device and r.session_id != session_id
                       and not r.finished), None)
         if other is not None:
             raise Conflict(f"{port} is already streaming into live session {other.session_id}; stop it there "
@@ -969,6 +981,12 @@ class LiveHub:
             await asyncio.to_thread(self._remember_serial, session_id, None, None)
             return ran
 
+    def _forget_serial_if_remembered(self, session_id: int) -> None:
+        with self.db.read() as r:
+            remembered = any(sid == session_id for sid, _, _ in live_svc.serial_sources(r))
+        if remembered:
+            self._remember_serial(session_id, None, None)
+
     def _remember_serial(self, session_id: int, port: str | None, baudrate: int | None) -> None:
         with self.db.write() as w:
             live_svc.remember_serial(w, session_id, port, baudrate)
@@ -978,11 +996,14 @@ class LiveHub:
         leave the bullpen's receiver unread). A port no longer allowed is forgotten, with a warning; a port
         not plugged in yet is waited for, as after an unplug."""
         remembered = await asyncio.to_thread(self._remembered_serial)
-        newest = {port: session_id for session_id, port, _ in remembered}  # one session per port: the newest
+        if remembered:
+            log.warning("restarting %d serial source(s) of live sessions %s (their streams are re-read first)",
+                        len(remembered), ", ".join(str(sid) for sid, _, _ in remembered))
+        newest = {serial_device(port): session_id for session_id, port, _ in remembered}  # one per device
         for session_id, port, baudrate in remembered:
             why = None
-            if newest[port] != session_id:
-                why = f"live session {newest[port]} was started on {port} later"
+            if newest[serial_device(port)] != session_id:
+                why = f"live session {newest[serial_device(port)]} was started on that device later"
             else:
                 try:
                     live_svc.check_serial_port(port, self.settings.serial_ports, must_exist=False)
@@ -998,7 +1019,10 @@ class LiveHub:
                 except Exception as exc:  # the stream file is gone, the port settings fail
                     why = f"{type(exc).__name__}: {exc}"
             log.warning("live session %s: not restarting its serial source %s: %s", session_id, port, why)
-            await asyncio.to_thread(self._remember_serial, session_id, None, None)
+            try:
+                await asyncio.to_thread(self._remember_serial, session_id, None, None)
+            except Exception:  # the server starts anyway; the next start-up decides again
+                log.exception("live session %s: forgetting its serial source failed", session_id)
 
     def _remembered_serial(self) -> list[tuple[int, str, int]]:
         with self.db.read() as r:
