@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from tests.live.bad_lines import BAD_LINES
 from tests.live.pty_device import Pty
 from throwlab.live import ParsedBatch, SerialSource, recording_to_lines
 from throwlab.live.protocol import TRUNCATED_BY_DISCONNECT
@@ -260,15 +261,7 @@ def test_unplug_and_replug(tmp_path, recording, reboot):
 
 def test_garbage_in_the_stream_is_reported_and_good_samples_arrive(tmp_path, recording):
     rec = arm_slice(recording, 1.0)
-    garbage = {
-        "field_count": b"upper_arm,1,0.5,1,2\n",
-        "unknown_sensor": b"wrist,,0.5,1,2,3,4,5,6\n",
-        "not_a_number": b"forearm,,0.5,1,2,three,4,5,6\n",
-        "not_finite": b"FA,,0.5,nan,2,3,4,5,6\n",
-        "bad_seq": b"UA,-4,0.5,1,2,3,4,5,6\n",
-        "time_backwards": b"upper_arm,,0.0,1,2,3,4,5,6,7,8,9\n",
-        "binary": b"\x00\xff\xfe\x13\x80,\x01\n",
-    }
+    garbage = {reason: line for reason, line in BAD_LINES.items() if reason != "too_long"}
     comments = b"# firmware 1.2.3, gyro 2000 dps\n"
     line_noise = b"\r\n"
     rx = Receiver()

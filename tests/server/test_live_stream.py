@@ -15,6 +15,7 @@ import time
 import numpy as np
 import pytest
 
+from tests.live.bad_lines import BAD_LINES
 from throwlab.live.protocol import LineParser
 from throwlab.live.session import LiveAnalyzer
 
@@ -176,16 +177,7 @@ def test_garbage_lines_are_counted_and_reported_and_never_stop_the_stream(srv, a
     athlete = make_athlete(admin, teams["red"]["team_id"], "noisy", sim)
     sid = admin.ok("POST", "/live", 201, json={"athlete_id": athlete["id"]})["session"]["id"]
     lines = stream_of(sim).splitlines(keepends=True)
-    garbage = {
-        "field_count": b"upper_arm,1,0.5,1,2\n",
-        "unknown_sensor": b"wrist,,0.5,1,2,3,4,5,6\n",
-        "not_a_number": b"forearm,,0.5,1,2,three,4,5,6\n",
-        "not_finite": b"FA,,0.5,nan,2,3,4,5,6\n",
-        "bad_seq": b"UA,-4,0.5,1,2,3,4,5,6\n",
-        "time_backwards": b"upper_arm,,0.0,1,2,3,4,5,6,7,8,9\n",
-        "too_long": b"forearm," + b"1" * 1100 + b"\n",
-        "binary": b"\x00\xff\xfe\x13\x80,\x01\n",
-    }
+    garbage = dict(BAD_LINES)
     kinds = [*garbage.values(), b"# a comment\n", b"   \r\n"]
     out, injected = [], []
     for i, line in enumerate(lines):
