@@ -66,7 +66,9 @@ def _summary(res) -> str:
                      f"{th.peaks['elbow_varus_torque_nm'].value:9.1f} "
                      f"{th.peaks['shoulder_internal_rotation_torque_nm'].value:10.1f}  {order:<18} {q.verdict}")
         for i, r in enumerate(q.reasons):
-            lines.append(f"      {'bad' if i < q.n_bad else 'note'}: {r}")
+            lines.append(f"      {'bad' if i < q.n_bad else 'warn'}: {r}")
+        for r in q.info:
+            lines.append(f"      info: {r}")
     return "\n".join(lines)
 
 
@@ -130,15 +132,25 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sim = simulate_session(SimulationSettings(fs_hz=args.fs, n_throws=args.throws, seed=args.seed,
                                               handedness="left" if args.left else "right",
                                               with_mag=not args.no_mag, ball_mass_kg=args.ball_mass,
-                                              drop_bursts=args.drop_bursts))
+                                              drop_bursts=args.drop_bursts,
+                                              independent_drops=args.independent_drops))
     extra = {"truth.json": json.dumps(sim.truth, separators=(",", ":"))}
-    recording = sim.recording
-    if args.uncalibrated:
-        recording, extra["calibration.json"] = uncalibrated(recording, args.seed)
-    write_bundle(args.out, recording, sim.athlete, ball_mass_kg=args.ball_mass, extra_files=extra)
+    # each sensor's own file: with --independent-drops the two differ in rows (the reader puts them on one clock)
+    files = dict(sim.files) if sim.files is not None else {"upper_arm": sim.recording.upper_arm,
+                                                           "forearm": sim.recording.forearm}
+    if args.uncalibrated:  # per sample: each file through the same true calibrations
+        from .motion.recording import ArmRecording
+
+        for name in files:
+            raw, extra["calibration.json"] = uncalibrated(ArmRecording(files[name], files[name]), args.seed)
+            files[name] = getattr(raw, name)
+    write_bundle(args.out, files, sim.athlete, ball_mass_kg=args.ball_mass, extra_files=extra)
     n = sim.recording.upper_arm.n_samples
     if args.uncalibrated:
         print("  raw values, calibration.json holds the true calibration")
+    if args.independent_drops:
+        print(f"  independent drops: upper_arm.csv {files['upper_arm'].n_samples} rows, forearm.csv "
+              f"{files['forearm'].n_samples} rows, {n} instants both hold")
     print(f"simulated {args.throws} throw(s), {n / args.fs:.1f} s at {args.fs:g} Hz → {args.out}")
     return 0
 
@@ -193,6 +205,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the thrower holds a ball of this mass until release (a baseball: 0.145; default none)")
     s.add_argument("--drop-bursts", type=int, default=0, metavar="N",
                    help="lose N short bursts of samples, as a radio link does (default 0)")
+    s.add_argument("--independent-drops", action="store_true",
+                   help="each sensor loses its own bursts (two radios): the two files differ in rows")
     s.add_argument("--uncalibrated", action="store_true",
                    help="write raw, uncalibrated sensor values (scale, offset, soft-iron errors) with the true "
                    "calibration.json beside them")

@@ -15,6 +15,22 @@ import numpy as np
 ROTATIONS = ("upper_arm_in_ex", "elbow_fx_es", "forearm_pn_sn")
 TIMINGS = ("upper_arm_internal_rotation", "elbow_extension", "forearm_pronation")
 JOINTS = ("shoulder", "elbow", "wrist")
+#: the kinetic peaks scored (the ones a flag is decided on)
+LOADS = ("elbow_varus_torque_nm", "shoulder_internal_rotation_torque_nm", "elbow_force_n", "shoulder_force_n")
+
+
+#: What "ok" promises (docs/quality.md): a throw whose rates or loads are off by more than this must not be
+#: "ok". Rotation-rate peaks and nRMSE, and the elbow-varus and shoulder-IR torque peaks, as fractions.
+#: Chain timing is not in the promise yet (accelerometer bias moves a shallow onset by ~10 ms unseen).
+OK_TOLERANCE = {"rate_peak": 0.05, "rate_nrmse": 0.03, "load_peak": 0.10}
+
+
+def within_ok_tolerance(s: "ThrowScore") -> bool:
+    """Does a scored throw meet :data:`OK_TOLERANCE` (NaNs — a lobe or load missing — count as not met)?"""
+    tol = OK_TOLERANCE
+    checks = [abs(s.peak_error[k]) <= tol["rate_peak"] and s.nrmse[k] <= tol["rate_nrmse"] for k in ROTATIONS]
+    checks += [abs(s.load_peak_error[k]) <= tol["load_peak"] for k in LOADS[:2]]
+    return all(checks)
 
 
 def nrmse(estimate: np.ndarray, truth: np.ndarray) -> float:
@@ -40,6 +56,7 @@ class ThrowScore:
     peak_error: dict[str, float]
     timing_error_s: dict[str, dict[str, float]]   # rotation → {"start", "peak", "end"}
     path_rmse_m: dict[str, float]
+    load_peak_error: dict[str, float]       # (peak estimate − peak truth) / peak truth, for LOADS
 
 
 def match_throws(est: list[dict], truth: list[dict]) -> list[tuple[dict, dict]]:
@@ -66,10 +83,16 @@ def score_throw(est: dict, tr: dict) -> ThrowScore:
     path = {j: float(np.sqrt(np.mean(np.sum(((np.asarray(est["trajectory_m"][j])[ia] - o_e)
                                              - (np.asarray(tr["trajectory_m"][j])[ib] - o_t)) ** 2, axis=1))))
             for j in JOINTS}
+    loads = {}
+    for k in LOADS:
+        pe = (est.get("kinetics") or {}).get("peaks", {}).get(k)
+        pt = (tr.get("kinetics") or {}).get("peaks", {}).get(k)
+        loads[k] = ((pe["value"] - pt["value"]) / pt["value"]) if pe and pt and pe.get("value") is not None \
+            and pt["value"] else float("nan")
     return ThrowScore(index=int(est["index"]), coverage=ia.size / len(tr["time_s"]),
                       nrmse={k: nrmse(rot_e[k], rot_t[k]) for k in ROTATIONS},
                       peak_error={k: peak_error(rot_e[k], rot_t[k]) for k in ROTATIONS},
-                      timing_error_s=timing, path_rmse_m=path)
+                      timing_error_s=timing, path_rmse_m=path, load_peak_error=loads)
 
 
 def score_session(result: dict, truth: dict) -> tuple[int, int, list[ThrowScore]]:

@@ -66,6 +66,7 @@ export async function render(main, [id], ctx) {
       <a href="#/athletes/${th.athlete_id}">${esc(th.athlete_name || "athlete")}</a></span> ${verdictPill(q.verdict)}</h1>
     ${(q.problems || []).map((w) => `<div class="error">${esc(w)}</div>`).join("")}
     ${(q.notes || []).map((w) => `<div class="notice">${esc(w)}</div>`).join("")}
+    ${(q.info || []).map((w) => `<div class="small muted">${esc(w)}</div>`).join("")}
     <div class="kpis">
       <div class="kpi"><div class="v">${num(p.elbow_varus_torque_nm.value, 1)}</div><div class="l">peak elbow varus torque N·m</div></div>
       <div class="kpi"><div class="v">${num(p.shoulder_internal_rotation_torque_nm.value, 1)}</div><div class="l">peak shoulder IR torque N·m</div></div>

@@ -181,16 +181,22 @@ def test_bad_csv_inside_bundle_names_the_file(tmp_path, h):
     assert (e.file, e.line, e.field) == ("forearm.csv", 5, "Gyroscope X (deg/s)")
 
 
-def test_sample_counts_differ(tmp_path, h):
+def test_sample_counts_differ_a_late_stop_is_trimmed_with_a_warning(tmp_path, h):
+    """Different row counts are fine: the upper arm went on 0.05 s after the forearm stopped; it is cut."""
     arm = h.make_arm(30)
     short = arm.forearm.slice(0, 25)
     write_raw(tmp_path / "s", {"upper_arm.csv": format_xio_csv(arm.upper_arm).encode(),
                                "forearm.csv": format_xio_csv(short).encode()})
-    e = bundle_err(tmp_path / "s")
-    assert "upper_arm.csv has 30 samples but forearm.csv has 25" in e.reason
+    b = load_bundle(tmp_path / "s")
+    assert b.recording.upper_arm.n_samples == 25
+    np.testing.assert_array_equal(b.recording.t_s, arm.upper_arm.t_s[:25])
+    np.testing.assert_allclose(b.recording.forearm.gyr_rps, short.gyr_rps, rtol=1e-8)
+    assert any("forearm.csv stops 0.05 s before upper_arm.csv: the last 0.05 s of upper_arm.csv (5 samples) "
+               "left out" in w for w in b.warnings), b.warnings
 
 
 def test_clocks_differ(tmp_path, h):
+    """A clock that jumps mid-file is not lost samples: refused at the first stamp off the common clock."""
     arm = h.make_arm(30)
     t_fm = arm.forearm.t_s.copy()
     t_fm[17:] += 0.004  # the forearm sensor's clock jumps at row 17 (file line 19)
@@ -199,23 +205,30 @@ def test_clocks_differ(tmp_path, h):
                                "forearm.csv": format_xio_csv(fm).encode()})
     e = bundle_err(tmp_path / "s")
     assert (e.file, e.line, e.field) == ("forearm.csv", 19, "Time (s)")
-    assert "time 0.174 s does not match upper_arm.csv line 19 (0.17 s)" in e.reason
-    assert "one clock" in e.reason
+    assert "time 0.174 s does not match upper_arm.csv (nearest 0.17 s)" in e.reason
+    assert "12 of its 29 samples in the time both recorded" in e.reason and "one clock" in e.reason
 
 
 def test_clock_tolerance(tmp_path, h):
-    """Differences up to max(1e-6 s, 1e-3 of the median interval) are the same clock."""
+    """Differences up to max(1e-6 s, 1e-3 of the median interval) are the same clock (the forearm takes the
+    upper arm's stamps); beyond it, stamps that never match are separate clocks: interpolated."""
     arm = h.make_arm(30, fs_hz=100.0)  # tolerance 1e-5 s
-    for offset_s, ok in ((9e-6, True), (1.2e-5, False)):
+    for offset_s, exact in ((9e-6, True), (1.2e-5, False)):
         t_fm = arm.forearm.t_s + offset_s
         fm = ImuRecording(t_fm, arm.forearm.gyr_rps, arm.forearm.acc_mps2, arm.forearm.mag_ut)
         folder = tmp_path / f"s{offset_s}"
         write_raw(folder, {"upper_arm.csv": format_xio_csv(arm.upper_arm).encode(),
                            "forearm.csv": format_xio_csv(fm).encode()})
-        if ok:
-            assert load_bundle(folder).recording.forearm.t_s[0] == pytest.approx(9e-6, abs=1e-9)
+        b = load_bundle(folder)
+        interpolated = [w for w in b.warnings if "separate clocks" in w]
+        if exact:
+            assert b.recording.upper_arm.n_samples == 30 and not b.warnings
+            np.testing.assert_array_equal(b.recording.forearm.t_s, arm.upper_arm.t_s)
+            np.testing.assert_allclose(b.recording.forearm.gyr_rps, arm.forearm.gyr_rps, rtol=1e-8)
         else:
-            assert bundle_err(folder).line == 2
+            assert interpolated, b.warnings
+            # the upper arm's first stamp comes before the forearm's first: nothing to interpolate from
+            np.testing.assert_array_equal(b.recording.t_s, arm.upper_arm.t_s[1:])
 
 
 def test_magnetometer_in_one_file_only(tmp_path, h):

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from throwlab.motion.pipeline import analyze_session
-from throwlab.motion.quality import clipped_mask
+from throwlab.motion.clipping import clipped_mask
 from throwlab.motion.simulate import SensorSpec, SimulationSettings, simulate_session
 
 
@@ -50,7 +50,10 @@ def test_clipping_is_found_where_the_simulator_clipped():
     truth = np.asarray(sim.truth["throws"][0]["quality"]["clipped_s"])
     assert truth.size > 0
     runs = [r for rs in th.quality.clipped_runs_s.values() for r in rs]
-    assert th.quality.verdict == "bad" and any("range" in r for r in th.quality.reasons)
+    # never "ok": recovered runs warn (with the recovered peak), unrecoverable ones in the acceleration phase are bad
+    assert th.quality.verdict in ("warn", "bad") and any("range" in r for r in th.quality.reasons)
+    if th.quality.verdict == "warn":
+        assert any("recovered" in r for r in th.quality.reasons) and not th.quality.unreliable
     # the found runs cover the truth's clipped samples, to within a sample at each end
     covered = [any(a - 1.5e-3 <= t <= b + 1.5e-3 for a, b in runs) for t in truth]
     assert np.mean(covered) > 0.95
@@ -60,6 +63,6 @@ def test_a_quantised_smooth_peak_is_not_clipping():
     t = np.linspace(-1, 1, 2001)
     x = np.round(np.stack([3000 * np.exp(-t**2 / 0.01), 0 * t, 0 * t], axis=1) / 0.122) * 0.122
     x[1000:1003, 0] = x[1000, 0]  # the top value repeated 3 times by quantisation
-    assert not clipped_mask(x, None, 2, 0.995).any()
+    assert not clipped_mask(x, None, "gyroscope").any()
     x[990:1011, 0] = x[990, 0]   # cut flat: clipped
-    assert clipped_mask(x, None, 2, 0.995)[995]
+    assert clipped_mask(x, None, "gyroscope")[995]

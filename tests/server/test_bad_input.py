@@ -29,8 +29,8 @@ def _edit_line(csv: bytes, line: int, column: int, value: str) -> bytes:
 def _cases(files: dict[str, bytes]) -> dict[str, tuple[str, dict | bytes, int, list[str], dict]]:
     """name → (how: "zip"/"files"/"bundle-raw", payload, status, words in the message, fields of the answer)."""
     no_forearm = {n: c for n, c in files.items() if n != "forearm.csv"}
-    t100 = float(files["forearm.csv"].decode().splitlines()[99].split(",")[0])
-    clocks = dict(files, **{"forearm.csv": _edit_line(files["forearm.csv"], 100, 0, f"{t100 + 0.001:.7f}")})
+    # the forearm sensor stops after 8 s of a longer session (different row counts alone are accepted)
+    stopped = dict(files, **{"forearm.csv": b"".join(files["forearm.csv"].splitlines(keepends=True)[:2002])})
     malformed = dict(files, **{"upper_arm.csv": _edit_line(files["upper_arm.csv"], 12, 2, "abc")})
     damaged = zip_bytes(files)[:5000]
     cases = {
@@ -41,8 +41,9 @@ def _cases(files: dict[str, bytes]) -> dict[str, tuple[str, dict | bytes, int, l
         "malformed CSV": ("zip", malformed, 422, ["upper_arm.csv, line 12", "Gyroscope Y", "not a number"],
                           {"file": "upper_arm.csv", "line": 12, "field": "Gyroscope Y (deg/s)"}),
         "missing sensor file": ("files", no_forearm, 422, ["forearm.csv missing"], {}),
-        "inconsistent clocks": ("zip", clocks, 422, ["forearm.csv, line 100", "one clock"],
-                                {"file": "forearm.csv", "line": 100}),
+        "sensor stopped mid-session": ("zip", stopped, 422, ["forearm.csv, line 2002", "stops at 8.0 s",
+                                                              "stopped mid-session"],
+                                       {"file": "forearm.csv", "line": 2002}),
         "damaged zip": ("bundle-raw", damaged, 422, ["damaged"], {}),
         "zip member escaping the bundle": ("zip", {**files, "../../escape.txt": b"x"}, 422,
                                            ["../../escape.txt", "not an acceptable file name"], {}),
@@ -53,7 +54,7 @@ def _cases(files: dict[str, bytes]) -> dict[str, tuple[str, dict | bytes, int, l
 
 
 CASE_NAMES = ["wrong type (a picture as the bundle)", "wrong type (a spreadsheet among the files)", "malformed CSV",
-              "missing sensor file", "inconsistent clocks", "damaged zip", "zip member escaping the bundle",
+              "missing sensor file", "sensor stopped mid-session", "damaged zip", "zip member escaping the bundle",
               "duplicate upload (same files in a folder of a zip)"]
 
 
@@ -117,3 +118,12 @@ def test_wrong_shapes_of_an_upload(ctx):
     assert r.status_code == 422 and "athlete_id" in r.json()["detail"]
     r = coach.upload_zip(aid, zip_bytes(ctx["files"]), setup_id="999999")
     assert r.status_code == 404
+
+
+def test_files_with_different_rows_are_accepted(server, ctx):
+    """Two sensors that lost samples independently are not bad input: the reader puts them on one clock."""
+    files = ctx["files"]
+    lines = files["forearm.csv"].splitlines(keepends=True)
+    fewer = dict(files, **{"forearm.csv": b"".join(lines[:3000] + lines[3005:])})   # 5 forearm samples lost
+    r = ctx["coach"].upload_zip(ctx["athlete"], zip_bytes(fewer))
+    assert r.status_code == 202, r.text

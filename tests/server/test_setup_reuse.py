@@ -96,4 +96,7 @@ def test_the_setups_sensor_calibrations_are_applied_to_an_upload(server, admin):
     key = "peak_elbow_extension_dps"
     for a, b in zip(with_setup, own_file):
         assert abs(a[key] - b[key]) <= 1e-6 * abs(b[key]) and a["quality"] == b["quality"]
-    assert any(abs(a[key] - b[key]) > 0.01 * abs(b[key]) for a, b in zip(uncal, own_file))  # it matters
+    # it matters: without calibration the loads move by tens of % (and the verdict says so)
+    varus = "peak_elbow_varus_torque_nm"
+    assert any(abs(a[varus] - b[varus]) > 0.05 * abs(b[varus]) for a, b in zip(uncal, own_file))
+    assert all(a["quality"] != "ok" for a in uncal)

@@ -2,7 +2,9 @@
 
 A bundle is a folder or a ``.zip`` holding
 
-- ``upper_arm.csv`` and ``forearm.csv``: x-io sensor CSV (:mod:`throwlab.formats.xio_csv`), one clock;
+- ``upper_arm.csv`` and ``forearm.csv``: x-io sensor CSV (:mod:`throwlab.formats.xio_csv`), any rows: each
+  sensor's own samples, put on one clock by :func:`throwlab.motion.clock.on_one_clock` (the instants both hold,
+  or the forearm interpolated when the stamps come from separate clocks; trimmed to the overlap);
   or instead ``live_stream.txt``: a recorded live stream in the line protocol (``docs/live_protocol.md``),
   both sensors in one file, as a live session stores it — read the way the live analysis read it
   (:mod:`throwlab.live.assemble`); its malformed lines are skipped and reported as warnings;
@@ -22,7 +24,7 @@ import zlib
 from dataclasses import dataclass
 from difflib import get_close_matches
 from pathlib import Path, PurePosixPath
-from typing import Any
+from typing import Any, Mapping
 
 import numpy as np
 
@@ -39,6 +41,7 @@ from throwlab.motion.anthropometry import (
     segment_params,
 )
 from throwlab.motion.calibration import apply_calibration
+from throwlab.motion.clock import ClockError, on_one_clock
 from throwlab.motion.recording import ArmRecording, ImuRecording
 
 UPPER_ARM_FILE = "upper_arm.csv"
@@ -67,7 +70,8 @@ class SessionBundle:
         source: the bundle path as given to :func:`load_bundle`.
         raw_files: every file of the bundle, byte for byte, keyed by its name inside the bundle (POSIX
             separators, relative to the bundle root, i.e. without the zip's top-level folder).
-        warnings: things that were accepted but look wrong (e.g. unknown keys in session.json).
+        warnings: things that were accepted but look wrong (e.g. unknown keys in session.json, samples one
+            sensor lost, a sensor that started late or stopped early and was trimmed).
         ball_mass_kg: session.json's top-level ``ball_mass_kg`` (0–1 kg; 0 = no ball, the default).
         calibrated: the IMUs that ``calibration.json`` calibrated (applied to ``recording``, eq. 73; the raw
             values stay in ``raw_files``).
@@ -96,17 +100,20 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
 
     Raises:
         InputError: the path does not exist, is neither a folder nor a zip, the zip is damaged, a required
-            file is missing, a file is invalid (named with line and column), the two IMU files differ in
-            sample count, clock or magnetometer columns, or ``session.json`` is invalid.
+            file is missing, a file is invalid (named with line and column), the two IMU files cannot be put
+            on one clock (no overlap, different sample rates, a sensor that stopped mid-session or started
+            late, stamps leaving the common clock: named with file and line, see
+            :func:`throwlab.motion.clock.on_one_clock`), only one has magnetometer columns, or
+            ``session.json`` is invalid.
     """
     source = os.fspath(path)
     files = _read_bundle_files(Path(source), source)
     bundle_name = os.path.basename(source.rstrip("/\\")) or source
 
     missing = [f for f in (UPPER_ARM_FILE, FOREARM_FILE) if f not in files]
-    stream_warnings: list[str] = []
+    reader_warnings: list[str] = []
     if missing and LIVE_STREAM_FILE in files:
-        upper, fore, stream_warnings = _read_live_stream(files[LIVE_STREAM_FILE])
+        upper, fore, reader_warnings = _read_live_stream(files[LIVE_STREAM_FILE])
         missing = []
     elif missing:
         have = ", ".join(sorted(files)) if files else "no files at all"
@@ -120,7 +127,7 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
     else:
         upper = read_xio_csv(files[UPPER_ARM_FILE], name=UPPER_ARM_FILE)
         fore = read_xio_csv(files[FOREARM_FILE], name=FOREARM_FILE)
-        _check_same_clock(upper, fore, bundle_name)
+        upper, fore, reader_warnings = _on_one_clock(upper, fore, bundle_name)
     calibration = parse_bundle_calibration(files[CALIBRATION_FILE]) if CALIBRATION_FILE in files else {}
     if "upper_arm" in calibration:  # eq. 73, before anything else
         upper = apply_calibration(upper, calibration["upper_arm"])
@@ -137,7 +144,7 @@ def load_bundle(path: str | os.PathLike) -> SessionBundle:
         athlete=athlete,
         source=source,
         raw_files=files,
-        warnings=tuple(stream_warnings + warnings),
+        warnings=tuple(reader_warnings + warnings),
         ball_mass_kg=ball_mass_kg,
         calibrated=tuple(sorted(calibration)),
     )
@@ -231,26 +238,21 @@ def _read_live_stream(data: bytes) -> tuple[ImuRecording, ImuRecording, list[str
     return rec.upper_arm, rec.forearm, warnings
 
 
-def _check_same_clock(upper: ImuRecording, fore: ImuRecording, bundle_name: str) -> None:
-    """Same sample count, same times (within tolerance), magnetometer in both or neither."""
-    if upper.n_samples != fore.n_samples:
-        raise InputError(bundle_name, f"{UPPER_ARM_FILE} has {upper.n_samples} samples but {FOREARM_FILE} has "
-                                      f"{fore.n_samples}; both sensors must be recorded on one clock, one row "
-                                      f"per sample in each file")
-    t_um, t_fm = upper.t_s, fore.t_s
-    dt = float(np.median(np.diff(t_um))) if t_um.size > 1 else 0.0
-    tol_s = max(1e-6, 1e-3 * dt)
-    off = np.flatnonzero(np.abs(t_um - t_fm) > tol_s)
-    if off.size:
-        i = int(off[0])
-        raise InputError(FOREARM_FILE, f"time {float(t_fm[i])!r} s does not match {UPPER_ARM_FILE} line "
-                                       f"{i + 2} ({float(t_um[i])!r} s); both files must share one clock (the "
-                                       f"same time on every line, within {tol_s:.3g} s)", line=i + 2,
-                         field=TIME_COLUMN)
+def _on_one_clock(upper: ImuRecording, fore: ImuRecording, bundle_name: str
+                  ) -> tuple[ImuRecording, ImuRecording, list[str]]:
+    """Both IMU files on one clock (:func:`throwlab.motion.clock.on_one_clock`: the instants both hold, or the
+    forearm interpolated for separate clocks; trimmed to the overlap), the magnetometer in both or neither.
+    Returns the two IMUs on the common times and the warnings (what was cut or left out)."""
     if upper.has_mag != fore.has_mag:
         with_mag, without = (UPPER_ARM_FILE, FOREARM_FILE) if upper.has_mag else (FOREARM_FILE, UPPER_ARM_FILE)
         raise InputError(bundle_name, f"{with_mag} has magnetometer columns but {without} does not; both files "
                                       f"must have them or neither")
+    try:
+        rec, report = on_one_clock(upper, fore, names=(UPPER_ARM_FILE, FOREARM_FILE))
+    except ClockError as exc:  # a sample's index is its row: line index + 2 (the header is line 1)
+        raise InputError(exc.file, exc.reason, line=None if exc.sample is None else exc.sample + 2,
+                         field=TIME_COLUMN) from None
+    return rec.upper_arm, rec.forearm, list(report.warnings)
 
 
 # ------------------------------------------------------------------------------------------ session.json
@@ -467,14 +469,18 @@ def athlete_to_json(athlete: Athlete) -> dict:
 # ----------------------------------------------------------------------------------------------- writing
 
 
-def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athlete | None = None,
+def write_bundle(path: str | os.PathLike, recording: ArmRecording | Mapping[str, ImuRecording],
+                 athlete: Athlete | None = None,
                  extra_files: dict[str, bytes | str] | None = None, ball_mass_kg: float = 0.0) -> None:
     """Write a session bundle: a ``.zip`` when ``path`` ends with ``.zip``, otherwise a folder.
 
     Args:
         path: the zip file (replaced if present) or folder (created if needed; files of the same names are
             overwritten, others left alone).
-        recording: written as ``upper_arm.csv`` and ``forearm.csv`` (see ``format_xio_csv``).
+        recording: written as ``upper_arm.csv`` and ``forearm.csv`` (see ``format_xio_csv``): an
+            ArmRecording (both files with the same rows), or each sensor's own samples as
+            ``{"upper_arm": ImuRecording, "forearm": ImuRecording}`` (any rows, e.g. ``SimulatedSession.files``:
+            sensors that lost samples independently; :func:`load_bundle` puts them on one clock).
         athlete: written as ``session.json`` (``{"athlete": athlete_to_json(athlete)}``) when given.
         ball_mass_kg: written into ``session.json`` (beside the athlete, or alone) when > 0.
         extra_files: further files by name inside the bundle (POSIX relative paths); str is written as
@@ -483,11 +489,18 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording, athlete: Athl
     Raises:
         ValueError: an extra file name that is absolute, escapes the bundle, or clashes with a written
             file; an athlete that would not load back (e.g. body mass outside 20–250 kg); a recording the
-            x-io format cannot hold (see ``format_xio_csv``).
+            x-io format cannot hold (see ``format_xio_csv``); a mapping without exactly the keys
+            ``"upper_arm"`` and ``"forearm"``.
     """
+    if isinstance(recording, ArmRecording):
+        imus = {"upper_arm": recording.upper_arm, "forearm": recording.forearm}
+    else:
+        imus = dict(recording)
+        if set(imus) != {"upper_arm", "forearm"}:
+            raise ValueError(f'the recording must have the keys "upper_arm" and "forearm", not {sorted(imus)}')
     files: dict[str, bytes] = {
-        UPPER_ARM_FILE: format_xio_csv(recording.upper_arm).encode("utf-8"),
-        FOREARM_FILE: format_xio_csv(recording.forearm).encode("utf-8"),
+        UPPER_ARM_FILE: format_xio_csv(imus["upper_arm"]).encode("utf-8"),
+        FOREARM_FILE: format_xio_csv(imus["forearm"]).encode("utf-8"),
     }
     if athlete is not None:
         obj = athlete_to_json(athlete)

@@ -84,7 +84,8 @@ def throw_to_dict(th: ThrowResult, arrays: bool = False) -> dict:
         "kinetics": kinetics_to_dict(th, arrays),
         "quality": {
             "verdict": q.verdict, "reasons": list(q.reasons), "problems": list(q.reasons[:q.n_bad]),
-            "notes": list(q.reasons[q.n_bad:]), "dropped_samples": q.dropped_samples,
+            "notes": list(q.reasons[q.n_bad:]), "info": list(q.info),
+            "unreliable": list(q.unreliable), "dropped_samples": q.dropped_samples,
             "max_gap_s": round(q.max_gap_s, 6),
             "gaps_s": [[round(a, 6), round(d, 6)] for a, d in q.gaps_s],
             "dropped_in_acceleration": q.dropped_in_acceleration,
@@ -92,7 +93,9 @@ def throw_to_dict(th: ThrowResult, arrays: bool = False) -> dict:
             "acceleration_phase_s": None if q.acceleration_phase_s is None else
             [round(q.acceleration_phase_s[0], 6), round(q.acceleration_phase_s[1], 6)],
             "elbow_mismatch_rms_m": round(q.elbow_mismatch_rms_m, 5),
-            "elbow_mismatch_max_m": round(q.elbow_mismatch_max_m, 5), "heading_source": q.heading_source,
+            "elbow_mismatch_max_m": round(q.elbow_mismatch_max_m, 5),
+            "elbow_acceleration_residual": _f(q.elbow_acceleration_residual, 4),
+            "heading_source": q.heading_source, "heading_sources": dict(q.heading_sources),
         },
     }
 

@@ -3,11 +3,14 @@
 Used by the online analysis (:class:`throwlab.live.session.LiveAnalyzer`) and by the bundle reader for a
 stored stream (``live_stream.txt``), so a live session and its re-analysis see exactly the same samples.
 
-- **Pairing**: the analysis needs both IMUs at the same instants. Samples of the two sensors are paired on
-  equal times (to the microsecond) — the protocol asks for one clock. A sample is held back until the other
-  sensor has reached its time; one whose partner never came (a line lost or rejected) is dropped and counted
-  in ``unpaired``. Sensors on separate clocks (a gateway stamping each on arrival): when fewer than half of
-  the first ``decide_samples`` samples pair up, the forearm is instead interpolated linearly onto the upper
+- **Pairing**: the analysis needs both IMUs at the same instants. The decision and the pairing are the
+  upload's (:mod:`throwlab.motion.clock`), so a live session and an upload of the same samples give the same
+  recording: from the first ``decide_samples`` samples of each sensor after the later first stamp
+  (:func:`~throwlab.motion.clock.decide_clock`), samples are paired on equal times (within
+  ``max(1 µs, 1e-3 × the interval)``; ``mode == "exact"``) — the protocol asks for one clock. A sample is held
+  back until the other sensor has gone past its time; one whose partner never came (a line lost or rejected)
+  is dropped and counted in ``unpaired``. Sensors on separate clocks (a gateway stamping each on arrival): when
+  fewer than half of the deciding samples pair up, the forearm is instead interpolated linearly onto the upper
   arm's times (``mode == "interpolated"``); an upper-arm sample inside a forearm gap (an interval over 1.5×
   the forearm's usual one) is dropped rather than bridged, so the gap stays visible to the quality checks.
 - **Clock restarts**: a device that restarts (unplugged and plugged back) starts its clock again. The
@@ -25,6 +28,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from throwlab.motion.clock import (
+    EXACT,
+    ClockDecision,
+    ClockSettings,
+    decide_clock,
+    interpolate_onto,
+    pair_same_instants,
+)
 from throwlab.motion.recording import ArmRecording, ImuRecording
 
 from .protocol import ParsedBatch, SensorSamples
@@ -73,11 +84,11 @@ class AssemblyStats:
 class StreamAssembler:
     """Feed :class:`~throwlab.live.protocol.ParsedBatch` objects; read the paired recording so far."""
 
-    def __init__(self, restart_gap_s: float = 1.0, decide_samples: int = 200) -> None:
+    def __init__(self, restart_gap_s: float = 1.0, clock: ClockSettings = ClockSettings()) -> None:
         self.restart_gap_s = restart_gap_s
-        self.decide_samples = decide_samples
+        self.clock = clock
         self.mode: str | None = None                               # "exact" | "interpolated", once decided
-        self._fa_dt: float | None = None
+        self._decision: ClockDecision | None = None
         self._store = _Rows(19)
         self._pending = [np.empty((0, 10)), np.empty((0, 10))]   # per sensor: rows not yet paired
         self._last_t = [-np.inf, -np.inf]                          # per sensor, device clock, current epoch
@@ -106,7 +117,7 @@ class StreamAssembler:
             return 0
         if self.mode is None and not self._decide(final):
             return 0
-        rows = self._pair_exact() if self.mode == "exact" else self._pair_interpolated()
+        rows = self._pair_exact() if self.mode == EXACT else self._pair_interpolated()
         if rows is None or not rows.shape[0]:
             return 0
         if self._store.n and rows[0, 0] <= self._store.view[-1, 0]:  # cannot happen with a well-formed epoch
@@ -117,44 +128,39 @@ class StreamAssembler:
         return int(rows.shape[0])
 
     def _decide(self, final: bool = False) -> bool:
-        """Exact pairing or interpolation, from the first ``decide_samples`` of each sensor (the same
-        decision however the stream is chunked; at the end of a shorter stream, from what there is)."""
-        n = min(p.shape[0] for p in self._pending) if final else self.decide_samples
-        if min(p.shape[0] for p in self._pending) < n or n < 2:
+        """Exact pairing or interpolation, decided as an upload of the same samples decides it
+        (:func:`~throwlab.motion.clock.decide_clock`: the same decision however the stream is chunked; at
+        the end of a shorter stream, from what there is)."""
+        d = decide_clock(self._pending[0][:, 0], self._pending[1][:, 0], self.clock, final=final)
+        if d is None:
             return False
-        keys = [np.round(p[:n, 0] * 1e6).astype(np.int64) for p in self._pending]
-        self.mode = "exact" if np.intersect1d(keys[0], keys[1]).size >= n // 2 else "interpolated"
-        self._fa_dt = float(np.median(np.diff(self._pending[1][:n, 0])))
+        self._decision, self.mode = d, d.mode
         return True
 
     def _pair_exact(self) -> np.ndarray | None:
-        cutoff = min(self._pending[0][-1, 0], self._pending[1][-1, 0])
-        ready = [p[p[:, 0] <= cutoff] for p in self._pending]
-        self._pending = [p[p[:, 0] > cutoff] for p in self._pending]
-        keys = [np.round(r[:, 0] * 1e6).astype(np.int64) for r in ready]
-        _, iu, jf = np.intersect1d(keys[0], keys[1], assume_unique=True, return_indices=True)
-        for k, (r, idx) in enumerate(zip(ready, (iu, jf))):
-            self._unpaired[k] += r.shape[0] - idx.size
+        """Pairs among the held-back samples; a sample without a partner is dropped once the other sensor
+        is more than the tolerance past its time (a partner can no longer come)."""
+        ua, fa = self._pending
+        tol = self._decision.tolerance_s
+        cutoff = min(ua[-1, 0], fa[-1, 0]) - tol
+        iu, jf = pair_same_instants(ua[:, 0], fa[:, 0], tol)
+        for k, (p, idx) in enumerate(((ua, iu), (fa, jf))):
+            left = np.ones(p.shape[0], bool)
+            left[idx] = False
+            gone = left & (p[:, 0] < cutoff)
+            self._unpaired[k] += int(gone.sum())
+            self._pending[k] = p[left & ~gone]
         if not iu.size:
             return None
-        return np.column_stack([ready[0][iu, 0], ready[0][iu, 1:], ready[1][jf, 1:]])
+        return np.column_stack([ua[iu, 0], ua[iu, 1:], fa[jf, 1:]])
 
     def _pair_interpolated(self) -> np.ndarray | None:
         ua, fa = self._pending
         ready = ua[ua[:, 0] <= fa[-1, 0]]
         self._pending[0] = ua[ready.shape[0]:]
         t = ready[:, 0]
-        j = np.searchsorted(fa[:, 0], t, side="right") - 1     # fa[j] ≤ t < fa[j + 1] (or t == fa[-1])
-        ok = j >= 0
-        j = np.clip(j, 0, fa.shape[0] - 2) if fa.shape[0] > 1 else np.zeros_like(j)
-        if fa.shape[0] > 1:
-            t0, t1 = fa[j, 0], fa[j + 1, 0]
-            ok &= (t1 - t0) <= 1.5 * self._fa_dt
-            w = ((t - t0) / np.where(t1 > t0, t1 - t0, 1.0))[:, None]
-            vals = fa[j, 1:] * (1 - w) + fa[j + 1, 1:] * w
-        else:
-            ok &= t == fa[0, 0]
-            vals = np.repeat(fa[:1, 1:], t.size, axis=0)
+        ok, vals = interpolate_onto(t, fa[:, 0], fa[:, 1:], self._decision.fa_interval_s,
+                                    self.clock.max_gap_factor)
         self._unpaired[0] += int((~ok).sum())
         if ready.shape[0]:  # keep the forearm rows still needed to interpolate later samples
             self._pending[1] = fa[max(0, int(np.searchsorted(fa[:, 0], t[-1], side="right")) - 1):]

@@ -195,6 +195,24 @@ def cumulative_product(increments: Rotation) -> Rotation:
     return Rotation.from_quat(_prefix_product(increments.as_quat()))  # normalises (eq. 26)
 
 
+def strapdown_final(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray) -> np.ndarray:
+    """The attitude at ``t_s[-1]`` only: ``strapdown(...)[-1]`` (same increments, same order of products) by a
+    pairwise tree reduction — log₂N passes of N/2, N/4, … products instead of a prefix scan over all N and
+    a matrix per sample. Shapes as :func:`strapdown`; returns (3, 3) or (k, 3, 3)."""
+    if t_s.shape[0] < 2:
+        return R0_g_imu.copy()
+    q0 = np.moveaxis(Rotation.from_matrix(R0_g_imu).as_quat(), -1, 0)          # (4, …)
+    q = np.concatenate([q0[:, None], _increment_quats(t_s, gyr_rps)], axis=1)
+    while q.shape[1] > 1:
+        if q.shape[1] % 2:   # the odd last one waits a pass, multiplied by the identity
+            q = np.concatenate([q, np.zeros_like(q[:, :1]) + np.reshape([0.0, 0.0, 0.0, 1.0],
+                                                                      (4, 1) + (1,) * (q.ndim - 2))], axis=1)
+        a, b = q[:, 0::2], q[:, 1::2]
+        q = _bilinear_apply(_HAMILTON, a, b).reshape(a.shape)
+        q = q / np.sqrt((q * q).sum(axis=0, keepdims=True))    # keep unit length across the passes
+    return _quat_matrices(q[:, 0])
+
+
 def strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray) -> np.ndarray:
     """Attitude R_g_imu (N, 3, 3) at every sample, from R0_g_imu (3, 3) at ``t_s[0]`` and bias-corrected
     body rates ``gyr_rps`` (N, 3) in rad/s.

@@ -15,14 +15,15 @@ import numpy as np
 
 from .alignment import Alignment, align_imu
 from .anthropometry import Athlete
-from .attitude import strapdown, triad
+from .attitude import strapdown, strapdown_final, triad
 from .chain_timing import positive_lobe
 from .dynamics import ArmMotion, Ball, JointLoads, default_ball_position, joint_loads, load_series
 from .errors import AnalysisError
 from .filters import SwitchableFilterSettings, switchable_lowpass
 from .frames import FrameGraph
 from .handedness import mirror_arm, mirror_athlete, mirror_points, mirror_rotation
-from .quality import QualitySettings, clipped_mask, find_gaps, runs_s
+from .clipping import ClipSettings, GyroRecovery, clipped_axes, recover_gyro
+from .quality import ElbowResidual, QualitySettings, elbow_acceleration_residual, find_gaps, runs_s
 from .recording import STANDARD_GRAVITY_MPS2, ArmRecording, ImuRecording
 from .results import TIMING_KEYS, Peak, SessionResult, ThrowQuality, ThrowResult
 from .rotations import rotation_rates
@@ -43,8 +44,9 @@ class AnalysisSettings:
     still_trim_s: seconds cut from each end of a still window before averaging (detection edges blur);
     elbow_weight: w of eq. 38; upper_arm_k_factor: apply the seed's eq. 43 scale (off: rigid body);
     use_magnetometer: take the heading from the magnetometer when it is consistent with the alignment
-    reading (dip within mag_dip_tolerance_deg, field strength within mag_norm_tolerance); otherwise the
-    heading is propagated by the gyroscope from the alignment posture.
+    reading (dip within mag_dip_tolerance_deg, field strength within mag_norm_tolerance) and with the
+    gyroscope-propagated heading (within mag_heading_tolerance_deg); otherwise the heading is propagated by
+    the gyroscope from the alignment posture (see ``_initial_attitude``).
     ball_mass_kg: 0 = no ball; release is taken at the peak of upper-arm internal rotation (ball release
     coincides with it within a few ms in pitching: Fleisig et al. 1995).
     """
@@ -56,9 +58,12 @@ class AnalysisSettings:
     use_magnetometer: bool = True
     mag_dip_tolerance_deg: float = 5.0
     mag_norm_tolerance: float = 0.15
+    mag_heading_tolerance_deg: float = 3.0
     min_sample_rate_hz: float = 50.0
     filter: SwitchableFilterSettings = field(default_factory=SwitchableFilterSettings)
     quality: QualitySettings = field(default_factory=QualitySettings)
+    clipping: ClipSettings = field(default_factory=ClipSettings)
+    recover_clipped: bool = True     # reconstruct clipped gyroscope runs where the physics allows (clipping.py)
     ball_mass_kg: float = 0.0        # a ball at the hand until release (the peak of internal rotation)
     seed_simplified_dynamics: bool = False  # the seed's eqs 66/68 instead of full Newton–Euler
 
@@ -146,7 +151,7 @@ def _gyro_attitudes_at_stills(means: tuple[_StillMeans, ...], stills: tuple[Wind
     for a, b in zip(stills[:-1], stills[1:]):
         i0, i1 = a.i1 - 1, b.i0 + 1
         gyr = np.stack([m.imu.gyr_rps[i0:i1] - _bias_series(m, a, b, i0, i1) for m in means], axis=1)
-        R_pred = strapdown(t_s[i0:i1], gyr, np.stack([o[-1] for o in out]))[-1]      # (k, 3, 3)
+        R_pred = strapdown_final(t_s[i0:i1], gyr, np.stack([o[-1] for o in out]))      # (k, 3, 3)
         for m, o, R in zip(means, out, R_pred):
             up = m.of("acc_mps2", b)
             h_imu, h_g = _horizontal_pair(R, up)
@@ -183,27 +188,61 @@ class _ImuContext:
     gyro_R_at_still: Callable[[], dict[int, np.ndarray] | None] = lambda: None  # see _with_gyro_headings
 
 
-def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings
-                      ) -> tuple[np.ndarray, str, str | None]:
-    """R_g_imu at the set position, the heading source and a warning if the magnetometer was refused."""
+def heading_difference_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
+    """The rotation about the vertical from attitude ``R_b`` to ``R_a`` (both R_g_imu (3, 3) with the same tilt),
+    degrees in (−180, 180]."""
+    D = R_a @ R_b.T
+    return float(np.degrees(np.arctan2(D[1, 0] - D[0, 1], D[0, 0] + D[1, 1])))
+
+
+@dataclass(frozen=True)
+class _Heading:
+    """The initial attitude of one IMU at a throw's set position and where its heading came from."""
+
+    R_g_imu: np.ndarray
+    source: str                     # "magnetometer" or "gyroscope"
+    note: str | None = None         # why the magnetometer was not used (a fallback that costs no accuracy)
+    warning: str | None = None      # the magnetometer was doubtful and used all the same
+
+
+def _initial_attitude(ctx: _ImuContext, pre: Window, settings: AnalysisSettings) -> _Heading:
+    """R_g_imu at the set position (still window ``pre``) and its heading source.
+
+    The magnetometer gives the heading when three independent checks against the alignment posture pass
+    (ERRATA §3.4.1; the field is a constant of the place, the sensor's frame carries it): the field's
+    inclination (dip) within ``mag_dip_tolerance_deg``, its strength within ``mag_norm_tolerance``, and —
+    when the gyroscope-propagated attitude in this still is known (a session with its own alignment trial,
+    or a live stretch with its start attitude) — its heading within ``mag_heading_tolerance_deg`` of the
+    gyroscope's. A disturbance that turns the field without changing its strength or dip (a steel structure
+    nearby) fails the third; a sensor-carried offset (a phone in the sleeve) usually all three. Otherwise
+    the heading is the gyroscope's (propagated through every still since the alignment posture, re-levelled
+    by the accelerometer in each), which is as accurate over a session as the sensors' calibration."""
     up = ctx.means.of("acc_mps2", pre)
-    warning = None
-    if ctx.mag_ref_g is not None:
-        m = ctx.means.of("mag_ut", pre)
-        # inclination: the field's angle below the horizontal (the magnetic dip), here and in the alignment
-        dip = np.degrees(np.arcsin(np.clip(-(up @ m) / np.linalg.norm(up) / np.linalg.norm(m), -1, 1)))
-        dip_ref = np.degrees(np.arcsin(np.clip(-ctx.mag_ref_g[2] / np.linalg.norm(ctx.mag_ref_g), -1, 1)))
-        norm_ratio = np.linalg.norm(m) / np.linalg.norm(ctx.mag_ref_g)
-        if abs(dip - dip_ref) <= settings.mag_dip_tolerance_deg and \
-                abs(norm_ratio - 1.0) <= settings.mag_norm_tolerance:
-            return triad(up, m, UP, ctx.mag_ref_g), "magnetometer", None
-        warning = (f"magnetic field at the set position differs from the alignment reading (inclination "
-                   f"{dip:.0f}° vs {dip_ref:.0f}°, strength ×{norm_ratio:.2f}): heading from the gyroscope instead")
     propagated = ctx.gyro_R_at_still()
+    if ctx.mag_ref_g is None:
+        return _Heading(propagated[pre.i0], "gyroscope")
+    m = ctx.means.of("mag_ut", pre)
+    R_mag = triad(up, m, UP, ctx.mag_ref_g)
+    # inclination: the field's angle below the horizontal (the magnetic dip), here and in the alignment
+    dip = np.degrees(np.arcsin(np.clip(-(up @ m) / np.linalg.norm(up) / np.linalg.norm(m), -1, 1)))
+    dip_ref = np.degrees(np.arcsin(np.clip(-ctx.mag_ref_g[2] / np.linalg.norm(ctx.mag_ref_g), -1, 1)))
+    norm_ratio = np.linalg.norm(m) / np.linalg.norm(ctx.mag_ref_g)
+    failed = []
+    if abs(dip - dip_ref) > settings.mag_dip_tolerance_deg:
+        failed.append(f"inclination {dip:.0f}° vs {dip_ref:.0f}° in the alignment posture")
+    if abs(norm_ratio - 1.0) > settings.mag_norm_tolerance:
+        failed.append(f"strength ×{norm_ratio:.2f} of the alignment posture's")
+    if propagated is not None:
+        d_psi = heading_difference_deg(R_mag, propagated[pre.i0])
+        if abs(d_psi) > settings.mag_heading_tolerance_deg:
+            failed.append(f"its heading {d_psi:+.0f}° off the gyroscope's")
+    if not failed:
+        return _Heading(R_mag, "magnetometer")
+    why = f"magnetic field disturbed at the set position ({', '.join(failed)})"
     if propagated is None:  # a reused alignment: nothing to propagate from, the magnetometer is all there is
-        return triad(up, m, UP, ctx.mag_ref_g), "magnetometer", (
-            f"{warning.split(':')[0]}: heading from it all the same (no alignment trial in this session)")
-    return propagated[pre.i0], "gyroscope", warning
+        return _Heading(R_mag, "magnetometer", warning=f"{why}: heading from it all the same (no alignment trial "
+                                                       "in this session): paths, loads and timing may be off")
+    return _Heading(propagated[pre.i0], "gyroscope", note=f"{why}: heading from the gyroscope instead")
 
 
 @dataclass(frozen=True)
@@ -219,21 +258,25 @@ class _ThrowKinematics:
     R_g_fm: np.ndarray
     omega_g: dict[str, np.ndarray]
     heading_source: str
-    warnings: tuple[str, ...]
+    heading_sources: dict[str, str]      # per IMU
+    warnings: tuple[str, ...]             # make the throw "warn"
+    notes: tuple[str, ...]                # information only (a fallback that costs no accuracy)
 
 
 def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0: int, i1: int,
                       settings: AnalysisSettings) -> _ThrowKinematics:
     """Initial attitude → strapdown → the frames graph (seed Fig. 17) for one throw window."""
     t = ctx["upper_arm"].imu.t_s[i0:i1]
-    gyr, R0, acc_free, g_here, warnings, sources = {}, {}, {}, [], [], set()
+    gyr, R0, acc_free, g_here, warnings, notes, sources = {}, {}, {}, [], [], [], {}
     for name in IMUS:
         c = ctx[name]
         gyr[name] = c.imu.gyr_rps[i0:i1] - _bias_series(c.means, pre, post, i0, i1)
-        R0[name], source, warning = _initial_attitude(c, pre, settings)
-        sources.add(source)
-        if warning:
-            warnings.append(f"{name.replace('_', ' ')} {warning}")
+        h = _initial_attitude(c, pre, settings)
+        R0[name], sources[name] = h.R_g_imu, h.source
+        if h.warning:
+            warnings.append(f"{name.replace('_', ' ')} sensor: {h.warning}")
+        if h.note:
+            notes.append(f"{name.replace('_', ' ')} sensor: {h.note}")
         g_here.append(float(np.linalg.norm(c.means.of("acc_mps2", pre))))
     # both IMUs in one call (one clock: one spline, one prefix scan), each exactly as on its own
     R_g_imus = strapdown(t, np.stack([gyr[n] for n in IMUS], axis=1), np.stack([R0[n] for n in IMUS]))
@@ -248,7 +291,8 @@ def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0
         t=t, R_g_imu=R_g_imu, gyr_imu=gyr, acc_free_g=acc_free, g_mps2=float(np.mean(g_here)),
         R_g_um=graph.rotation("g", "um"), R_g_fm=graph.rotation("g", "fm"),
         omega_g={name: np.einsum("nij,nj->ni", R_g_imu[name], gyr[name]) for name in IMUS},
-        heading_source="magnetometer" if sources == {"magnetometer"} else "gyroscope", warnings=tuple(warnings))
+        heading_source="magnetometer" if set(sources.values()) == {"magnetometer"} else "gyroscope",
+        heading_sources=sources, warnings=tuple(warnings), notes=tuple(notes))
 
 
 def _angular_accelerations(kin: _ThrowKinematics, fs: float, settings: AnalysisSettings) -> dict[str, np.ndarray]:
@@ -261,7 +305,7 @@ def _angular_accelerations(kin: _ThrowKinematics, fs: float, settings: AnalysisS
 
 
 def _throw_loads(kin: _ThrowKinematics, athlete: Athlete, release_s: float | None, fs: float,
-                 settings: AnalysisSettings) -> JointLoads:
+                 settings: AnalysisSettings) -> tuple[JointLoads, ArmMotion]:
     alpha = _angular_accelerations(kin, fs, settings)
     motion = ArmMotion(kin.R_g_um, kin.R_g_fm, kin.omega_g["upper_arm"], kin.omega_g["forearm"],
                        alpha["upper_arm"], alpha["forearm"], kin.acc_free_g["upper_arm"], kin.acc_free_g["forearm"])
@@ -270,55 +314,57 @@ def _throw_loads(kin: _ThrowKinematics, athlete: Athlete, release_s: float | Non
         held = kin.t <= (release_s if release_s is not None else kin.t[-1])
         ball = Ball(settings.ball_mass_kg, default_ball_position(athlete.forearm), held)
     return joint_loads(motion, athlete.upper_arm, athlete.forearm, ball,
-                       seed_simplified=settings.seed_simplified_dynamics, g_mps2=kin.g_mps2)
+                       seed_simplified=settings.seed_simplified_dynamics, g_mps2=kin.g_mps2), motion
 
 
-def _throw_quality(t: np.ndarray, fs: float, timing: dict, clipped: dict[str, np.ndarray], mismatch: np.ndarray,
-                   heading_source: str, warnings: tuple[str, ...], q: QualitySettings) -> ThrowQuality:
-    """Dropped samples, clipping and the elbow self-check → ok / warn / bad with reasons (module quality)."""
-    warn, bad = list(warnings), []
+def _throw_quality(t: np.ndarray, fs: float, timing: dict, clipped: dict[str, np.ndarray],
+                   recovery: dict[str, GyroRecovery], mismatch: np.ndarray, kin: _ThrowKinematics, q: QualitySettings,
+                   residual: ElbowResidual) -> ThrowQuality:
+    """Dropped samples, clipping, the heading, the timing lobes, the elbow constraint → ok / warn / bad with
+    reasons (module quality; docs/quality.md). Each reason names the cause and what it affects."""
+    warn, bad, info = list(kin.warnings), [], list(kin.notes)
     ext, pro = timing["elbow_extension"], timing["forearm_pronation"]
     accel = (ext.start_s, pro.end_s) if ext and pro and pro.end_s > ext.start_s else None
     in_accel = (lambda a, b: accel is not None and a <= accel[1] and b >= accel[0])  # noqa: E731
     gaps = find_gaps(t, 1.0 / fs, q.gap_factor)
     dropped = sum(g.missing for g in gaps)
     gaps_in_accel = [g for g in gaps if in_accel(g.start_s, g.start_s + g.duration_s)]
-    if any(g.duration_s > q.max_bridge_s for g in gaps):
-        bad.append(f"a gap of {max(g.duration_s for g in gaps) * 1000:.0f} ms in the data is too long to bridge")
+    longest = max((g.duration_s for g in gaps), default=0.0)
+    if longest > q.max_bridge_s:
+        bad.append(f"a gap of {longest * 1000:.0f} ms in the data is too long to bridge: paths, loads and "
+                   "timing are not reliable")
     if any(g.duration_s > q.max_gap_in_acceleration_s for g in gaps_in_accel):
-        bad.append(f"{sum(g.missing for g in gaps_in_accel)} samples missing in the acceleration phase: peaks "
-                   "and loads are not reliable")
-    elif dropped:
-        warn.append(f"{dropped} samples missing (longest gap {max(g.duration_s for g in gaps) * 1000:.0f} ms), "
-                    "bridged")
-    clipped_runs = {}
-    for name, mask in clipped.items():
-        runs = runs_s(t, mask)
-        if not runs:
-            continue
-        clipped_runs[name] = tuple(runs)
-        what = name.replace("_", " ")
-        if any(in_accel(a, b) for a, b in runs):
-            bad.append(f"{what} at its range for {int(mask.sum())} samples in the acceleration phase: the true "
-                       "peaks were higher than measured")
-        else:
-            warn.append(f"{what} at its range for {int(mask.sum())} samples")
+        bad.append(f"{sum(g.missing for g in gaps_in_accel)} samples missing in the acceleration phase: peaks, "
+                   "loads and timing are not reliable")
+    elif gaps_in_accel:
+        warn.append(f"{sum(g.missing for g in gaps_in_accel)} samples missing in the acceleration phase "
+                    f"(bridged, longest {max(g.duration_s for g in gaps_in_accel) * 1000:.0f} ms): peaks may be "
+                    "slightly off")
+    if dropped and longest <= q.max_bridge_s and len(gaps_in_accel) < len(gaps):
+        info.append(f"{dropped - sum(g.missing for g in gaps_in_accel)} samples missing outside the acceleration "
+                    f"phase (longest gap {longest * 1000:.0f} ms), bridged")
+    clip_bad, clip_warn, unreliable, clipped_runs = _clip_reasons(t, clipped, recovery, in_accel)
+    bad += clip_bad
+    warn += clip_warn
     for key, lobe in timing.items():
         if lobe is None:
-            warn.append(f"no {key.replace('_', ' ')} found in the throw")
-    mm = float(mismatch.max())
-    if mm > q.mismatch_bad_m:
-        bad.append(f"the two sensors disagree on the elbow position by up to {mm * 100:.0f} cm: check the "
-                   "sensor placement and segment lengths")
-    elif mm > q.mismatch_warn_m:
-        warn.append(f"the two sensors disagree on the elbow position by up to {mm * 100:.0f} cm")
+            warn.append(f"no {key.replace('_', ' ')} found in the throw: its chain timing is missing")
+    v = residual.relative
+    what = (f"the two sensors disagree on the elbow's acceleration by {100 * v:.0f} % of it: a sensor's attitude, "
+            "heading, calibration or mount is off (or the sample rate is too low for this throw)")
+    if v > q.elbow_residual_bad:
+        bad.append(f"{what}: loads and paths are not reliable")
+        unreliable = sorted(set(unreliable) | {"loads", "paths"})
+    elif v > q.elbow_residual_warn:
+        warn.append(f"{what}: loads and paths may be off by 10 % or more")
     return ThrowQuality(
         verdict="bad" if bad else "warn" if warn else "ok", reasons=tuple(bad + warn), n_bad=len(bad),
-        dropped_samples=dropped,
+        info=tuple(info), unreliable=tuple(unreliable), dropped_samples=dropped,
         max_gap_s=float(np.diff(t).max(initial=0.0)), gaps_s=tuple((g.start_s, g.duration_s) for g in gaps),
         dropped_in_acceleration=bool(gaps_in_accel), clipped_runs_s=clipped_runs,
         acceleration_phase_s=accel, elbow_mismatch_rms_m=float(np.sqrt(np.mean(mismatch**2))),
-        elbow_mismatch_max_m=mm, heading_source=heading_source)
+        elbow_mismatch_max_m=float(mismatch.max()), heading_source=kin.heading_source,
+        heading_sources=dict(kin.heading_sources), elbow_acceleration_residual=residual.relative)
 
 
 def _peaks(t: np.ndarray, loads: JointLoads, timing: dict) -> dict[str, Peak]:
@@ -340,7 +386,75 @@ def _mirror_loads(L: JointLoads) -> JointLoads:
                       L.elbow_varus_torque_nm, L.shoulder_internal_rotation_torque_nm)
 
 
+def _clipping(recording: ArmRecording, settings: AnalysisSettings
+              ) -> tuple[ArmRecording, dict[str, np.ndarray], dict[str, GyroRecovery]]:
+    """Clipped samples of each sensor (module clipping: the declared range, or the one the data show), and
+    each gyroscope's clipped runs reconstructed where the physics allows (``recover_clipped``). Returns the
+    recording with the recovered gyroscope samples, the (N,) clipped masks by "<imu>_<sensor>", and the
+    recoveries by IMU (only the gyroscopes that clipped)."""
+    q, cs = settings.quality, settings.clipping
+    gyro_fs = None if q.gyro_range_dps is None else float(np.radians(q.gyro_range_dps))
+    acc_fs = None if q.acc_range_g is None else q.acc_range_g * STANDARD_GRAVITY_MPS2
+    clipped, recovery, imus = {}, {}, {}
+    for name, imu in (("upper_arm", recording.upper_arm), ("forearm", recording.forearm)):
+        g = clipped_axes(imu.gyr_rps, gyro_fs, "gyroscope", cs)
+        a = clipped_axes(imu.acc_mps2, acc_fs, "accelerometer", cs)
+        clipped[f"{name}_gyroscope"], clipped[f"{name}_accelerometer"] = g.any(axis=1), a.any(axis=1)
+        if settings.recover_clipped and g.any():
+            recovery[name] = recover_gyro(imu.t_s, imu.gyr_rps, g, gyro_fs, cs)
+            imu = replace(imu, gyr_rps=recovery[name].gyr_rps)
+        imus[name] = imu
+    return ArmRecording(imus["upper_arm"], imus["forearm"]), clipped, recovery
+
+
+#: What a gyroscope's unrecoverable clipping spoils: the upper arm's spin enters every rate (the elbow and
+#: the forearm are measured relative to it); the forearm's leaves the upper arm's internal rotation alone.
+_THROUGH_GYRO = {
+    "upper_arm": ("upper_arm_internal_rotation", "elbow_extension", "forearm_pronation", "loads", "paths"),
+    "forearm": ("elbow_extension", "forearm_pronation", "loads", "paths"),
+}
+
+
+def _clip_reasons(t: np.ndarray, clipped: dict[str, np.ndarray], recovery: dict[str, GyroRecovery],
+                  in_accel: Callable[[float, float], bool]) -> tuple[list[str], list[str], list[str], dict]:
+    """The clipping reasons of one throw window ``t``: (bad, warn, unreliable outputs, runs by sensor)."""
+    bad, warn, unreliable, runs_by = [], [], set(), {}
+    t0, t1 = float(t[0]), float(t[-1])
+    for name, mask in clipped.items():
+        runs = runs_s(t, mask)
+        if not runs:
+            continue
+        runs_by[name] = tuple(runs)
+        imu, kind = name.rsplit("_", 1)
+        what = name.replace("_", " ")
+        n = int(mask.sum())
+        if kind == "gyroscope" and imu in recovery:
+            mine = [r for r in recovery[imu].runs if r.end_s >= t0 and r.start_s <= t1]
+            lost = [r for r in mine if not r.recovered]
+            got = [r for r in mine if r.recovered]
+            if any(in_accel(r.start_s, r.end_s) for r in lost):
+                why = "; ".join(sorted({r.reason for r in lost if r.reason}))
+                bad.append(f"{what} at its range for {n} samples in the acceleration phase and not recoverable "
+                           f"({why}): the rates, loads and paths computed through it are not measured values")
+                unreliable.update(_THROUGH_GYRO[imu])
+            elif lost:
+                warn.append(f"{what} at its range for {n} samples outside the acceleration phase, not recoverable")
+            if got:
+                top = max(got, key=lambda r: abs(r.peak_rps))
+                warn.append(f"{what} at its range ({abs(np.degrees(top.level_rps)):.0f} °/s) for {len(got)} run(s): "
+                            f"recovered from the {top.method.replace('+', ' and the ')} (peak {abs(np.degrees(top.peak_rps)):.0f} "
+                            f"± {np.degrees(top.sigma_rps):.0f} °/s); rates and loads carry that uncertainty")
+        elif any(in_accel(a, b) for a, b in runs):
+            bad.append(f"{what} at its range for {n} samples in the acceleration phase: the true peaks were higher "
+                       "than measured; rates, loads and paths are not reliable")
+            unreliable.update(("loads", "paths") if kind == "accelerometer" else _THROUGH_GYRO[imu])
+        else:
+            warn.append(f"{what} at its range for {n} samples outside the acceleration phase")
+    return bad, warn, sorted(unreliable), runs_by
+
+
 def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], clipped: dict[str, np.ndarray],
+                   recovery: dict[str, GyroRecovery],
                    athlete: Athlete, settings: AnalysisSettings, fs: float, mirrored: bool) -> ThrowResult:
     """One throw, in right-arm data (``athlete`` already mirrored for a left arm); outputs mirrored back."""
     pre, post = layout.before[j], layout.after[j]
@@ -356,11 +470,12 @@ def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], c
     timing = {key: positive_lobe(t, s) for key, s in zip(TIMING_KEYS, series)}
     ir = timing["upper_arm_internal_rotation"]
     release_s = ir.peak_s if ir is not None else None
-    loads = _throw_loads(kin, athlete, release_s, fs, settings)
+    loads, motion = _throw_loads(kin, athlete, release_s, fs, settings)
+    residual = elbow_acceleration_residual(motion, ua, fa, fs, settings.quality.elbow_residual_band_hz)
     path = arm_path(t, kin.R_g_um, kin.R_g_fm, kin.acc_free_g["upper_arm"], kin.acc_free_g["forearm"],
                     ua.sensor_position_m, fa.sensor_position_m, ua.length_m, fa.length_m, settings.elbow_weight)
-    quality = _throw_quality(t, fs, timing, {n: m[i0:i1] for n, m in clipped.items()}, path.elbow_mismatch_m,
-                             kin.heading_source, kin.warnings, settings.quality)
+    quality = _throw_quality(t, fs, timing, {n: m[i0:i1] for n, m in clipped.items()}, recovery,
+                             path.elbow_mismatch_m, kin, settings.quality, residual)
     R_g_um, R_g_fm = kin.R_g_um, kin.R_g_fm
     omega_um, omega_fm = kin.omega_g["upper_arm"], kin.omega_g["forearm"]
     if mirrored:
@@ -458,6 +573,7 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if fs < settings.min_sample_rate_hz:
         raise AnalysisError(f"sample rate {fs:.0f} Hz is too low to analyse a throw "
                             f"(at least {settings.min_sample_rate_hz:.0f} Hz)")
+    recording, clipped, recovery = _clipping(recording, settings)
     mirrored = athlete.handedness == "left"
     rec = mirror_arm(recording) if mirrored else recording
     body = mirror_athlete(athlete) if mirrored else athlete
@@ -486,16 +602,10 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if not layout.throws:
         warnings.append("no throws found: a throw starts from at least 1 s standing still and is much faster "
                         "than the moves between postures")
-    q = settings.quality
-    gyro_fs = None if q.gyro_range_dps is None else np.radians(q.gyro_range_dps)
-    acc_fs = None if q.acc_range_g is None else q.acc_range_g * STANDARD_GRAVITY_MPS2
-    clipped = {f"{name}_{kind}": clipped_mask(x, full_scale, q.min_clip_run, q.clip_fraction)
-               for name, imu in (("upper_arm", rec.upper_arm), ("forearm", rec.forearm))
-               for kind, x, full_scale in (("gyroscope", imu.gyr_rps, gyro_fs), ("accelerometer", imu.acc_mps2, acc_fs))}
     throws = []
     for j in range(len(layout.throws)):
         report(f"throw {j + 1} of {len(layout.throws)}", 0.2 + 0.8 * j / len(layout.throws))
-        throws.append(_analyze_throw(layout, j, ctx, clipped, body, settings, fs, mirrored))
+        throws.append(_analyze_throw(layout, j, ctx, clipped, recovery, body, settings, fs, mirrored))
     report("done", 1.0)
     t = recording.t_s
     alignment = {k: c.alignment for k, c in ctx.items()}

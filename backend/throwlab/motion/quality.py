@@ -5,15 +5,19 @@
   integration run on the true time stamps — up to ``max_bridge_s``; longer gaps, or any gap longer than
   ``max_gap_in_acceleration_s`` inside the acceleration phase (elbow extension start → pronation end, seed
   §4.2.4), make the throw ``bad``: the seed had to discard such trials.
-- Clipping: a sensor at its range saturates and repeats its full-scale value. Without a configured range, a
-  sample is clipped when its axis sits at that axis's largest magnitude in the recording, in a run of at
-  least ``min_clip_run`` samples that is a flat top: the signal around it points well above it (a genuine
-  peak, quantised, may repeat its top value but its neighbours bend down to it). With a configured range,
-  at ``clip_fraction`` of it.
-  Clipping inside the acceleration phase makes the peaks unreliable (``bad``); elsewhere it warns.
-- The elbow mismatch of eq. 38 before correction: the distance between the elbow placed from the upper-arm IMU
-  and from the forearm IMU, a self-check of the whole chain (alignment, attitude, integration, segment
-  lengths). Above ``mismatch_warn_m`` it warns, above ``mismatch_bad_m`` the paths are not trustworthy.
+- Clipping (module :mod:`clipping`: detection per axis from the declared range or the data's own full
+  scale, and recovery of clipped gyroscope runs where the physics allows): an unrecoverable run inside the
+  acceleration phase (elbow extension start → pronation end) makes the throw ``bad`` and its rates, loads
+  and paths ``unreliable``; a recovered run warns with the recovered peak and its uncertainty; clipping
+  elsewhere warns.
+- The elbow constraint on accelerations (:func:`elbow_acceleration_residual`): both IMUs see the same elbow,
+  so the elbow's acceleration carried from each must agree. Its relative residual is a self-check of what
+  the loads are made of (attitude and heading of each IMU, rates, sensor positions). A throw warns above
+  ``elbow_residual_warn`` and is bad above ``elbow_residual_bad``. The elbow *position* mismatch of eq. 38 is still reported but is no verdict: it is
+  two double integrations over a ~4 s window and measures the accelerometers' bias drift, not the result
+  (20–40 cm on clean sessions with 15 mg of bias while the paths were within 5 cm).
+
+docs/quality.md states every rule, its tolerance and what it was measured against.
 """
 
 from __future__ import annotations
@@ -22,18 +26,22 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ._rows import row_norm
+from .anthropometry import SegmentParams
+from .dynamics import ArmMotion, _rot, point_acceleration
+from .filters import lowpass, min_samples
+
 
 @dataclass(frozen=True)
 class QualitySettings:
     gap_factor: float = 1.5
     max_bridge_s: float = 0.05
     max_gap_in_acceleration_s: float = 0.005
-    min_clip_run: int = 2
-    clip_fraction: float = 0.995
-    gyro_range_dps: float | None = None      # None: detect from the data
+    gyro_range_dps: float | None = None      # the declared range; None: found from the data (clipping.py)
     acc_range_g: float | None = None
-    mismatch_warn_m: float = 0.10
-    mismatch_bad_m: float = 0.25
+    elbow_residual_warn: float = 0.15
+    elbow_residual_bad: float = 0.40
+    elbow_residual_band_hz: float = 20.0
 
 
 @dataclass(frozen=True)
@@ -50,49 +58,43 @@ def find_gaps(t_s: np.ndarray, dt_nominal_s: float, gap_factor: float) -> tuple[
     return tuple(Gap(float(t_s[i]), float(dt[i]), int(round(dt[i] / dt_nominal_s)) - 1) for i in idx)
 
 
-def _lsb(col: np.ndarray) -> float:
-    """The quantisation step of one axis: its smallest non-zero sample-to-sample change."""
-    d = np.abs(np.diff(col))
-    d = d[d > 0]
-    return float(d.min()) if d.size else 0.0
-
-
-def _flat_top(a: np.ndarray, s: int, e: int, plateau: float, lsb: float) -> bool:
-    """Is the run a[s:e] at ``plateau`` a cut-off top? A parabola through up to 3 samples on each side
-    (the run excluded) peaks well above the plateau when the signal was cut; a genuine, quantised smooth
-    peak has its vertex within a few steps of it."""
-    idx = np.r_[max(0, s - 3):s, e:min(a.size, e + 3)]
-    if idx.size < 4:
-        return True  # at the record's edge: nothing to judge by, count it
-    c2, c1, c0 = np.polyfit(idx - 0.5 * (s + e - 1), a[idx], 2)
-    vertex = c0 - c1 * c1 / (4 * c2) if c2 < 0 else np.inf
-    return bool(vertex > plateau + max(5 * lsb, 2e-3 * plateau))
-
-
-def clipped_mask(x: np.ndarray, full_scale: float | None, min_run: int, clip_fraction: float) -> np.ndarray:
-    """(N,) True where any axis of ``x`` (N, 3) is at full scale (see module docstring).
-
-    full_scale: the sensor's range in x's units, or None to detect it from the data: a run of at least
-    ``min_run`` samples at the axis's largest magnitude that is a flat top (:func:`_flat_top`).
-    """
-    a = np.abs(x)
-    if full_scale is not None:
-        return (a >= clip_fraction * full_scale).any(axis=1)
-    mask = np.zeros(x.shape[0], dtype=bool)
-    for k in range(x.shape[1]):  # three axes and a few runs, not samples
-        peak = a[:, k].max()  # one column at a time: a.max(axis=0) on (N, 3) is ~20× slower
-        col = a[:, k] >= peak * (1.0 - 1e-9)
-        if peak == 0 or col.sum() < min_run:
-            continue
-        lsb = _lsb(x[:, k])
-        d = np.diff(np.concatenate([[0], col.view(np.int8), [0]]))
-        for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1)):
-            if e - s >= min_run and _flat_top(a[:, k], s, e, peak, lsb):
-                mask[s:e] = True
-    return mask
-
-
 def runs_s(t_s: np.ndarray, mask: np.ndarray) -> list[tuple[float, float]]:
     """[(start_s, end_s)] of the True runs of ``mask`` on ``t_s``."""
     d = np.diff(np.concatenate([[0], mask.view(np.int8), [0]]))
     return [(float(t_s[s]), float(t_s[e - 1])) for s, e in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1))]
+
+
+@dataclass(frozen=True)
+class ElbowResidual:
+    """The elbow constraint on accelerations: the elbow's acceleration computed from each IMU (its own
+    acceleration carried to the joint centre by rigid-body kinematics, eqs 56–60) must agree.
+
+    residual_mps2: (N,) |a_elbow(upper-arm IMU) − a_elbow(forearm IMU)|; relative: RMS of the residual over
+    the throw window / RMS of the elbow's acceleration (the mean of both estimates), dimensionless."""
+
+    residual_mps2: np.ndarray
+    relative: float
+
+
+def elbow_acceleration_residual(motion: ArmMotion, upper_arm: SegmentParams, forearm: SegmentParams,
+                                fs_hz: float, band_hz: float = 20.0) -> ElbowResidual:
+    """:class:`ElbowResidual` of one throw, both estimates low-passed at ``band_hz`` (zero phase) first.
+
+    Unlike the positions' mismatch it involves no integration, so it does not grow with the window, and an
+    accelerometer bias of a few mg is small against a throw's elbow accelerations (hundreds of m/s²). It
+    grows with what the loads depend on: a wrong attitude or heading of one IMU (its acceleration points the
+    wrong way), wrong angular rates (clipping), a sensor that moved on its segment or wrong sensor positions
+    (the lever arms). The band keeps it about the motion, not the angular acceleration's high-frequency
+    estimation noise, so that its clean level barely depends on the sample rate (≈ 1–3 % at 1 kHz, 5–7 % at
+    250 Hz on the simulator; at 100 Hz the throw's content reaches the Nyquist frequency and it is 60–80 %:
+    such throws are not "ok", and their loads are indeed 5–9 % off)."""
+    a_um = point_acceleration(motion.a_imu_um_g, motion.omega_um_g, motion.alpha_um_g,
+                              _rot(motion.R_g_um, upper_arm.r_distal_seg - upper_arm.sensor_position_m))
+    a_fm = point_acceleration(motion.a_imu_fm_g, motion.omega_fm_g, motion.alpha_fm_g,
+                              _rot(motion.R_g_fm, -forearm.sensor_position_m))
+    if a_um.shape[0] >= min_samples():
+        both = lowpass(np.concatenate([a_um, a_fm], axis=1), min(band_hz / (0.5 * fs_hz), 0.9))
+        a_um, a_fm = both[:, :3], both[:, 3:]
+    r = row_norm(a_um - a_fm)
+    scale = float(np.sqrt(np.mean(row_norm(0.5 * (a_um + a_fm)) ** 2)))
+    return ElbowResidual(r, float(np.sqrt(np.mean(r ** 2)) / max(scale, 1e-9)))

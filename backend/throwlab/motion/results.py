@@ -23,6 +23,9 @@ class ThrowQuality:
     verdict: str
     reasons: tuple[str, ...]
     n_bad: int                   # reasons[:n_bad] make it bad, the rest are warnings
+    info: tuple[str, ...]        # facts that cost no accuracy (a bridged gap in the still, a heading fallback)
+    unreliable: tuple[str, ...]  # outputs not to be read as measured values: any of the TIMING_KEYS rotations
+                                 # (their rates, peaks and timing), "loads", "paths"
     dropped_samples: int
     max_gap_s: float
     gaps_s: tuple[tuple[float, float], ...]          # (start, duration) of each gap in the time stamps
@@ -31,7 +34,9 @@ class ThrowQuality:
     acceleration_phase_s: tuple[float, float] | None  # elbow extension start → pronation end
     elbow_mismatch_rms_m: float
     elbow_mismatch_max_m: float
-    heading_source: str          # "magnetometer" or "gyroscope"
+    heading_source: str          # "magnetometer" when both IMUs' headings came from it, else "gyroscope"
+    heading_sources: dict[str, str]      # per IMU: "magnetometer" or "gyroscope"
+    elbow_acceleration_residual: float   # quality.ElbowResidual.relative (the elbow constraint's residual)
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,10 @@ a still rest. Every degree of freedom is a sum of minimum-jerk moves, so angles,
 analytic; segment attitudes, angular velocities and accelerations follow exactly from
 :mod:`throwlab.motion.kinematic_chain`, point accelerations from rigid-body kinematics. Two IMUs mounted at
 arbitrary attitudes and positions see this through a sensor model with bias, bias drift (random walk),
-white noise, quantisation, range clipping and a uniform magnetic field.
+white noise, quantisation, range clipping and a uniform magnetic field. The faults of real wearables can be
+switched on: dropped samples (at the same instants in both files, or independently per sensor), a magnetic
+disturbance (slow or sudden; carried by the sensor or in the world), strap slip (the sensor turning on its
+segment mid-session) and pro-intensity throws that clip a ±2000 °/s gyroscope.
 
 Joint angles (degrees; right arm; trunk frame = global when facing the target):
 ``R_g_um = Rz(psi) Rx(flex) Rz(h) Ry(-abd) Rz(axial)``, ``R_um_fm = Rx(elbow_flex) Rz(pron)`` — trunk yaw,
@@ -134,9 +137,11 @@ def _throw_moves(s: MotionScript, t0: float, k: float, rng: np.random.Generator)
     return end
 
 
-def build_script(n_throws: int, rng: np.random.Generator) -> tuple[MotionScript, list[ThrowPlan], float, dict]:
+def build_script(n_throws: int, rng: np.random.Generator, intensity: float = 1.0
+                 ) -> tuple[MotionScript, list[ThrowPlan], float, dict]:
     """The protocol: neutral stand, 5 flexion/extension reps, stand; then throws. Returns script, plans,
-    session duration and the protocol's landmarks (session seconds)."""
+    session duration and the protocol's landmarks (session seconds). ``intensity`` scales the speed of the
+    fast moves (1: a healthy bullpen throw, internal rotation ~2700–3300 °/s; 1.4: a professional's ~4500)."""
     s = MotionScript(dict(NEUTRAL))
     t = 4.0 + float(rng.uniform(0, 0.5))
     marks = {"neutral_still": (0.0, t)}
@@ -151,7 +156,7 @@ def build_script(n_throws: int, rng: np.random.Generator) -> tuple[MotionScript,
         for dof, value in SET.items():       # move to the set position
             s.to(dof, t, 1.5, value)
         t += 1.5 + float(rng.uniform(1.5, 2.5))  # hold the set position still
-        k = float(rng.uniform(0.85, 1.0))
+        k = float(rng.uniform(0.85, 1.0)) * intensity
         end = _throw_moves(s, t, k, rng)
         plans.append(ThrowPlan(t, end, k))
         t = end + float(rng.uniform(2.5, 3.0))  # still at rest after the throw
@@ -285,6 +290,39 @@ class SimulationSettings:
     ball_mass_kg: float = 0.0             # a ball at the hand until release (truth kinetics include it)
     drop_bursts: int = 0                  # bursts of 1–5 dropped samples at random times (both files)
     drop_in_acceleration: bool = False    # also drop 3 samples in each throw's acceleration phase
+    independent_drops: bool = False       # each sensor loses its own samples (two radios): files differ in rows
+    intensity: float = 1.0                # speed of the fast moves (see build_script); 1.4 ≈ a professional
+    mag_disturbance: "MagneticDisturbance | None" = None
+    strap_slip: "StrapSlip | None" = None
+
+
+@dataclass(frozen=True)
+class MagneticDisturbance:
+    """A change of the magnetic field one sensor sees, growing from 0 at ``onset_s`` to ``fraction`` × the
+    field strength over ``rise_s`` (0: a step) and staying. ``carried``: a hard-iron offset that moves with
+    the sensor (a phone in the sleeve; fixed in the sensor frame) — otherwise fixed in the world (a steel
+    fence near the mound). ``direction``: unit vector of the offset in that frame; None = horizontal,
+    perpendicular to the field (turns the heading most)."""
+
+    imu: str = "forearm"
+    onset_s: float = 25.0
+    rise_s: float = 30.0
+    fraction: float = 0.3
+    carried: bool = False
+    direction: tuple[float, float, float] | None = None
+
+
+@dataclass(frozen=True)
+class StrapSlip:
+    """The sensor of ``imu`` turns on its segment by ``angle_deg`` about the segment axis ``axis_seg`` (unit;
+    default the long axis: a sleeve twisting), smoothly over ``duration_s`` from ``time_s``; None = in the
+    still after the first throw. Its position is kept (a pivot, not a slide: a few millimetres at most)."""
+
+    imu: str = "forearm"
+    angle_deg: float = 8.0
+    axis_seg: tuple[float, float, float] = (0.0, 0.0, 1.0)
+    time_s: float | None = None
+    duration_s: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -295,6 +333,9 @@ class SimulatedSession:
     athlete: Athlete
     truth: dict
     plans: tuple[ThrowPlan, ...]
+    #: what each sensor's own file holds: the recording's samples, except with ``independent_drops``, where
+    #: each file lacks its own sensor's lost samples (``recording`` keeps the instants both have)
+    files: dict[str, ImuRecording] | None = None
 
 
 def _sensor(clean: np.ndarray, spec: SensorSpec, fs_hz: float, rng: np.random.Generator) -> np.ndarray:
@@ -306,23 +347,61 @@ def _sensor(clean: np.ndarray, spec: SensorSpec, fs_hz: float, rng: np.random.Ge
     return np.clip(np.round(noisy / lsb) * lsb, -spec.range, spec.range)
 
 
-def _imu_readings(R_g_seg, omega_g, a_imu_g, R_seg_imu, m_g, settings, rng) -> tuple[ImuRecording, np.ndarray]:
-    """Sensor readings of one IMU, and (N,) where the true signal exceeded a range (clipped samples)."""
+def _slip_series(t_s: np.ndarray, slip: "StrapSlip", t_slip: float) -> tuple[np.ndarray, np.ndarray]:
+    """(N, 3, 3) rotation R_slip(t) of the sensor on its segment (segment frame) and (N, 3) its rate in the
+    segment frame, rad/s: a minimum-jerk turn of ``angle_deg`` about ``axis_seg`` from ``t_slip``."""
+    u = np.asarray(slip.axis_seg, dtype=float)
+    u = u / np.linalg.norm(u)
+    x = np.clip((t_s - t_slip) / slip.duration_s, 0.0, 1.0)
+    s, ds, _ = min_jerk(x)
+    inside = (t_s > t_slip) & (t_s < t_slip + slip.duration_s)
+    theta = slip.angle_deg * DEG * s
+    rate = np.where(inside, slip.angle_deg * DEG * ds / slip.duration_s, 0.0)
+    return Rotation.from_rotvec(theta[:, None] * u).as_matrix(), rate[:, None] * u
+
+
+def _disturbance_ut(t_s: np.ndarray, d: "MagneticDisturbance", m_g: np.ndarray) -> np.ndarray:
+    """(N,) ramp 0 → 1 of a magnetic disturbance (see :class:`MagneticDisturbance`) and its (3,) offset in µT
+    (in the sensor or the global frame), multiplied out: (N, 3)."""
+    ramp = np.clip((t_s - d.onset_s) / d.rise_s, 0.0, 1.0) if d.rise_s > 0 else (t_s >= d.onset_s).astype(float)
+    if d.direction is not None:
+        e = np.asarray(d.direction, dtype=float)
+    else:  # horizontal, perpendicular to the field's horizontal part
+        e = np.array([-m_g[1], m_g[0], 0.0])
+    e = e / np.linalg.norm(e)
+    return ramp[:, None] * (d.fraction * float(np.linalg.norm(m_g)) * e)
+
+
+def _imu_readings(R_g_seg, omega_g, a_imu_g, R_seg_imu, m_g, settings, rng, extra_rate_imu=None,
+                  disturbance=None) -> tuple[ImuRecording, np.ndarray]:
+    """Sensor readings of one IMU, and (N,) where the true signal exceeded a range (clipped samples).
+
+    R_seg_imu: (3, 3), or (N, 3, 3) for a sensor that turns on its segment (strap slip) with
+    ``extra_rate_imu`` (N, 3) rad/s its rate relative to the segment, in the sensor frame.
+    disturbance: a MagneticDisturbance of this sensor, or None."""
     R_imu_g = np.swapaxes(R_g_seg @ R_seg_imu, 1, 2)
     gyr = np.einsum("nij,nj->ni", R_imu_g, omega_g) / DEG
+    if extra_rate_imu is not None:
+        gyr = gyr + extra_rate_imu / DEG
     f = np.einsum("nij,nj->ni", R_imu_g, a_imu_g - np.array([0.0, 0.0, -GRAVITY_MPS2])) / 9.80665
     t = np.arange(R_g_seg.shape[0]) / settings.fs_hz
     gyr_m = _sensor(gyr, settings.gyro, settings.fs_hz, rng) * DEG
     acc_m = _sensor(f, settings.acc, settings.fs_hz, rng) * 9.80665
-    mag_m = (_sensor(np.einsum("nij,j->ni", R_imu_g, m_g), settings.mag, settings.fs_hz, rng)
-             if settings.with_mag else None)
+    mag_m = None
+    if settings.with_mag:
+        m_imu = np.einsum("nij,j->ni", R_imu_g, m_g)
+        if disturbance is not None:
+            off = _disturbance_ut(t, disturbance, m_g)
+            m_imu = m_imu + (off if disturbance.carried else np.einsum("nij,nj->ni", R_imu_g, off))
+        mag_m = _sensor(m_imu, settings.mag, settings.fs_hz, rng)
     clipped = (np.abs(gyr) >= settings.gyro.range).any(axis=1) | (np.abs(f) >= settings.acc.range).any(axis=1)
     return ImuRecording(t, gyr_m, acc_m, mag_m), clipped
 
 
 def _dropped_rows(n: int, plans: list[ThrowPlan], settings: SimulationSettings,
                   rng: np.random.Generator) -> np.ndarray:
-    """(N,) bool, True for samples the simulated radio link loses (both sensors: one clock, one file row)."""
+    """(N,) bool, True for samples the simulated radio link loses (one call per link: with
+    ``independent_drops`` each sensor's radio has its own)."""
     drop = np.zeros(n, dtype=bool)
     fs = settings.fs_hz
     first = int(20 * fs)  # after the alignment trial
@@ -421,7 +500,7 @@ def simulate_session(settings: SimulationSettings = SimulationSettings()) -> Sim
     """Simulate a whole session: recording, athlete and exact truth (see module docstring)."""
     rng = np.random.default_rng(settings.seed)
     athlete = random_athlete(rng, settings.handedness)
-    script, plans, duration, _ = build_script(settings.n_throws, rng)
+    script, plans, duration, _ = build_script(settings.n_throws, rng, settings.intensity)
     t_s = np.arange(int(round(duration * settings.fs_hz))) / settings.fs_hz
     k = arm_kinematics(script, t_s, athlete)
     if settings.handedness == "left":
@@ -433,22 +512,52 @@ def simulate_session(settings: SimulationSettings = SimulationSettings()) -> Sim
     inc = settings.mag_inclination_deg * DEG
     m_g = settings.mag_field_ut * np.array([np.cos(inc) * np.sin(heading), np.cos(inc) * np.cos(heading),
                                             -np.sin(inc)])
-    ua, clip_u = _imu_readings(k.R_g_um, k.omega_um_g, paths.a_imu_um_g, R_seg_imu["upper_arm"], m_g, settings, rng)
-    fa, clip_f = _imu_readings(k.R_g_fm, k.omega_fm_g, paths.a_imu_fm_g, R_seg_imu["forearm"], m_g, settings, rng)
-    keep = ~_dropped_rows(t_s.size, plans, settings, rng)
-    ua, fa = (ImuRecording(r.t_s[keep], r.gyr_rps[keep], r.acc_mps2[keep], None if r.mag_ut is None else
-                           r.mag_ut[keep]) for r in (ua, fa))
+    mount = {name: (R, None) for name, R in R_seg_imu.items()}
+    slip_s = None
+    if settings.strap_slip is not None:
+        sl = settings.strap_slip
+        slip_s = sl.time_s if sl.time_s is not None else plans[0].end_s + 0.8
+        R_slip, rate_seg = _slip_series(t_s, sl, slip_s)
+        R0 = R_seg_imu[sl.imu]
+        R_t = R_slip @ R0
+        mount[sl.imu] = (R_t, np.einsum("nji,nj->ni", R_t, rate_seg))   # the slip's rate, sensor frame
+    dist = settings.mag_disturbance
+    readings = {}
+    for name, R_g_seg, w_g, a_g in (("upper_arm", k.R_g_um, k.omega_um_g, paths.a_imu_um_g),
+                                    ("forearm", k.R_g_fm, k.omega_fm_g, paths.a_imu_fm_g)):
+        R_m, extra = mount[name]
+        readings[name] = _imu_readings(R_g_seg, w_g, a_g, R_m, m_g, settings, rng, extra,
+                                       dist if dist is not None and dist.imu == name else None)
+    (ua, clip_u), (fa, clip_f) = readings["upper_arm"], readings["forearm"]
+    drop_u = _dropped_rows(t_s.size, plans, settings, rng)
+    drop_f = _dropped_rows(t_s.size, plans, settings, rng) if settings.independent_drops else drop_u
+    keep_u, keep_f = ~drop_u, ~drop_f
+    keep = keep_u & keep_f           # the instants both files hold: the recording on one clock
+    sub = lambda r, m: ImuRecording(r.t_s[m], r.gyr_rps[m], r.acc_mps2[m],  # noqa: E731
+                                    None if r.mag_ut is None else r.mag_ut[m])
+    files = {"upper_arm": sub(ua, keep_u), "forearm": sub(fa, keep_f)}
+    ua, fa = sub(ua, keep), sub(fa, keep)
     throws = [_truth_throw(i, p, script, athlete, settings, t_s[keep]) for i, p in enumerate(plans)]
     for th in throws:  # where the simulator put drops and clipping
         i0, i1 = np.searchsorted(t_s, [th["start_s"], th["end_s"]])
         window = slice(i0, i1 + 1)
         th["quality"] = {"dropped_samples": int((~keep[window]).sum()),
                          "dropped_s": t_s[window][~keep[window]].tolist(),
+                         "dropped_samples_per_imu": {"upper_arm": int((~keep_u[window]).sum()),
+                                                     "forearm": int((~keep_f[window]).sum())},
                          "clipped_samples": int((clip_u | clip_f)[window].sum()),
                          "clipped_s": t_s[window][(clip_u | clip_f)[window]].tolist()}
     truth = {
         "sample_rate_hz": settings.fs_hz,
         "alignment": {seg: {"R_seg_imu": R.tolist()} for seg, R in R_seg_imu.items()},
         "throws": throws,
+        "faults": {},
     }
-    return SimulatedSession(ArmRecording(ua, fa), athlete, truth, tuple(plans))
+    if settings.strap_slip is not None:
+        sl = settings.strap_slip
+        truth["faults"]["strap_slip"] = {"imu": sl.imu, "time_s": slip_s, "angle_deg": sl.angle_deg,
+                                         "R_seg_imu_after": mount[sl.imu][0][-1].tolist()}
+    if dist is not None:
+        truth["faults"]["mag_disturbance"] = {"imu": dist.imu, "onset_s": dist.onset_s, "rise_s": dist.rise_s,
+                                              "fraction": dist.fraction, "carried": dist.carried}
+    return SimulatedSession(ArmRecording(ua, fa), athlete, truth, tuple(plans), files)
