@@ -2,8 +2,12 @@
 
 Step 1, the neutral stand: the mean specific force, normalised, is the segment's Z axis in IMU coordinates
 (c3). Step 2, the sagittal flexion/extension repetitions: the gyro's dominant rotation axis is the lateral
-axis X (c1ᵗ); its sign is fixed by the protocol (the straight arm is raised forward first, a positive
-rotation about +X). Then eqs 11–12 orthogonalise: c2 = c3 × c1ᵗ / ‖·‖, c1 = c2 × c3, and
+axis X (c1ᵗ). Its sign: forward flexion is a positive rotation about +X, and forward is the direction of the
+larger excursion — the arm is raised forward to about shoulder height (~90°) while the shoulder extends
+backward by 50–60° at most, so an athlete whose first repetition goes backward (the seed's rule, "the
+first excursion over 30°", then flips X and Y: varus becomes valgus, the paths point away from the
+target) does not reverse it. When both directions reach similar excursions the evidence is weak and
+``direction_ratio`` (the smaller excursion over the larger) says so. Then eqs 11–12 orthogonalise: c2 = c3 × c1ᵗ / ‖·‖, c1 = c2 × c3, and
 ``R_imu_seg = [c1 c2 c3]`` (eq. 10), so ``R_seg_imu`` is its transpose. The dominant axis comes from the
 eigen-decomposition of Σ ω ωᵀ over the repetitions rather than from integrating one direction by hand: it
 uses every sample of both directions and gives a quality figure (the share of rotation about that axis).
@@ -25,13 +29,18 @@ class Alignment:
 
     axis_share: fraction of the repetitions' squared rate about the flexion axis (1 = pure planar);
     axis_tilt_deg: how far the flexion axis is from horizontal (0 in a perfect trial);
-    amplitude_deg: the largest flexion angle reached.
+    amplitude_deg: the largest flexion angle reached;
+    direction_ratio: the backward excursion over the forward one (0 in a clean trial; near 1 the forward
+        direction is a guess); first_excursion_backward: the first excursion over ``min_amplitude_deg`` went
+        backward (the direction was taken from the larger excursion all the same).
     """
 
     R_seg_imu: np.ndarray
     axis_share: float
     axis_tilt_deg: float
     amplitude_deg: float
+    direction_ratio: float = float("nan")
+    first_excursion_backward: bool = False
 
 
 def align_imu(acc_neutral_mps2: np.ndarray, t_reps_s: np.ndarray, gyr_reps_rps: np.ndarray,
@@ -51,8 +60,11 @@ def align_imu(acc_neutral_mps2: np.ndarray, t_reps_s: np.ndarray, gyr_reps_rps: 
         raise AnalysisError(
             f"alignment trial: the {name} rotated less than {min_amplitude_deg:.0f}° during the flexion/"
             "extension repetitions; raise the straight arm forward to about shoulder height 5 times")
-    if angle[big[0]] < 0:
+    forward, backward = float(angle.max()), float(-angle.min())
+    if backward > forward:   # forward = the larger excursion (module docstring)
         axis, angle = -axis, -angle
+        forward, backward = backward, forward
+    first_backward = bool(angle[big[0]] < 0)
     c2 = np.cross(c3, axis)
     c2 /= np.linalg.norm(c2)
     c1 = np.cross(c2, c3)
@@ -62,4 +74,6 @@ def align_imu(acc_neutral_mps2: np.ndarray, t_reps_s: np.ndarray, gyr_reps_rps: 
         axis_share=float(evals[-1] / max(evals.sum(), 1e-300)),
         axis_tilt_deg=float(np.degrees(np.arcsin(min(1.0, abs(float(axis @ c3)))))),
         amplitude_deg=float(np.degrees(np.abs(angle).max())),
+        direction_ratio=float(backward / max(forward, 1e-12)),
+        first_excursion_backward=first_backward,
     )

@@ -60,6 +60,7 @@ class AnalysisSettings:
     mag_norm_tolerance: float = 0.15
     mag_heading_tolerance_deg: float = 3.0
     min_sample_rate_hz: float = 50.0
+    alignment_direction_max_ratio: float = 0.8   # backward / forward excursion above which "forward" is a guess
     filter: SwitchableFilterSettings = field(default_factory=SwitchableFilterSettings)
     quality: QualitySettings = field(default_factory=QualitySettings)
     clipping: ClipSettings = field(default_factory=ClipSettings)
@@ -503,6 +504,11 @@ def _context_from_trial(name: str, imu: ImuRecording, layout: SessionLayout, set
                                                        reps.i0, reps.i1)
     al = align_imu(imu.acc_mps2[_interior(layout.neutral, trim)], imu.t_s[reps.i0:reps.i1], gyr,
                    name=f"{name.replace('_', ' ')} sensor")
+    if al.direction_ratio > settings.alignment_direction_max_ratio:
+        warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor: the arm went about as far "
+                        f"backward as forward ({100 * al.direction_ratio:.0f} %), so which way is forward is a guess: "
+                        "if wrong, elbow varus reads as valgus and the paths point away from the target; raise the "
+                        "straight arm forward to shoulder height in the repetitions")
     if al.axis_share < 0.9 or al.axis_tilt_deg > 15.0:
         warnings.append(f"alignment trial of the {name.replace('_', ' ')} sensor was not a clean sagittal "
                         f"flexion (share {al.axis_share:.2f}, axis tilt {al.axis_tilt_deg:.0f}°)")
@@ -611,8 +617,7 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     alignment = {k: c.alignment for k, c in ctx.items()}
     mag_refs = {k: c.mag_ref_g for k, c in ctx.items()}
     if mirrored:  # report in the athlete's own (physical) frames
-        alignment = {k: Alignment(mirror_rotation(a.R_seg_imu), a.axis_share, a.axis_tilt_deg, a.amplitude_deg)
-                     for k, a in alignment.items()}
+        alignment = {k: replace(a, R_seg_imu=mirror_rotation(a.R_seg_imu)) for k, a in alignment.items()}
         mag_refs = {k: None if m is None else mirror_points(m) for k, m in mag_refs.items()}
     return SessionResult(
         sample_rate_hz=fs, handedness=athlete.handedness, alignment=alignment, alignment_source=source,

@@ -137,7 +137,7 @@ def _throw_moves(s: MotionScript, t0: float, k: float, rng: np.random.Generator)
     return end
 
 
-def build_script(n_throws: int, rng: np.random.Generator, intensity: float = 1.0
+def build_script(n_throws: int, rng: np.random.Generator, intensity: float = 1.0, first_rep_backward: bool = False
                  ) -> tuple[MotionScript, list[ThrowPlan], float, dict]:
     """The protocol: neutral stand, 5 flexion/extension reps, stand; then throws. Returns script, plans,
     session duration and the protocol's landmarks (session seconds). ``intensity`` scales the speed of the
@@ -145,7 +145,11 @@ def build_script(n_throws: int, rng: np.random.Generator, intensity: float = 1.0
     s = MotionScript(dict(NEUTRAL))
     t = 4.0 + float(rng.uniform(0, 0.5))
     marks = {"neutral_still": (0.0, t)}
-    for _ in range(5):  # arm raised forward first, elbow straight, sagittal plane
+    if first_rep_backward:  # an athlete who swings the straight arm back first (shoulder extension, ~45°)
+        s.to("flex", t, 1.0, -45.0)
+        s.to("flex", t + 1.0, 1.0, 0.0)
+        t += 2.0
+    for _ in range(5):  # arm raised forward, elbow straight, sagittal plane
         s.to("flex", t, 1.0, 90.0 + float(rng.normal(0, 3)))
         s.to("flex", t + 1.0, 1.0, 0.0)
         t += 2.0
@@ -292,6 +296,7 @@ class SimulationSettings:
     drop_in_acceleration: bool = False    # also drop 3 samples in each throw's acceleration phase
     independent_drops: bool = False       # each sensor loses its own samples (two radios): files differ in rows
     intensity: float = 1.0                # speed of the fast moves (see build_script); 1.4 ≈ a professional
+    first_rep_backward: bool = False      # the alignment trial starts with a backward swing of the arm
     mag_disturbance: "MagneticDisturbance | None" = None
     strap_slip: "StrapSlip | None" = None
 
@@ -500,7 +505,7 @@ def simulate_session(settings: SimulationSettings = SimulationSettings()) -> Sim
     """Simulate a whole session: recording, athlete and exact truth (see module docstring)."""
     rng = np.random.default_rng(settings.seed)
     athlete = random_athlete(rng, settings.handedness)
-    script, plans, duration, _ = build_script(settings.n_throws, rng, settings.intensity)
+    script, plans, duration, _ = build_script(settings.n_throws, rng, settings.intensity, settings.first_rep_backward)
     t_s = np.arange(int(round(duration * settings.fs_hz))) / settings.fs_hz
     k = arm_kinematics(script, t_s, athlete)
     if settings.handedness == "left":
