@@ -7,7 +7,10 @@ Bounds asserted here (measured values in brackets, 1 kHz):
 - a magnetic disturbance (slow 30 % in the world, slow 30 % carried by the sensor, a sudden 40 % step):
   rates within 1 % [0.5 %] and load peaks within 4 % [2.9 %] of the truth, like the same session analysed
   without the magnetometer; the magnetometer alone (checks off) is 16–42 % off;
-- with the magnetometer's checks switched off, every throw off by more than the tolerance is not "ok".
+- with the magnetometer's checks switched off, every throw off by more than the tolerance is not "ok";
+- a strap slip of 8° (either sensor, about the long or a transverse axis) in the still after the first
+  throw: found, the later throws re-aligned, their load peaks within 2 % [0.5 %] of the truth (without the
+  check: up to 19 %), and they say so.
 """
 
 from __future__ import annotations
@@ -21,7 +24,8 @@ from scipy.spatial.transform import Rotation
 from throwlab.evaluation import LOADS, ROTATIONS, match_throws, score_throw, within_ok_tolerance
 from throwlab.formats.results_json import session_to_dict
 from throwlab.motion.pipeline import AnalysisSettings, analyze_session, heading_difference_deg
-from throwlab.motion.simulate import MagneticDisturbance, SensorSpec, SimulationSettings, simulate_session
+from throwlab.motion.simulate import (MagneticDisturbance, SensorSpec, SimulationSettings, StrapSlip,
+                                      simulate_session)
 
 BIASED_ACC = SensorSpec(range=100.0, noise_density=150e-6, bias_sd=0.015)
 CONSUMER = dict(gyro=SensorSpec(range=4000.0, noise_density=0.015, bias_sd=1.0, bias_walk=0.01),
@@ -67,6 +71,7 @@ def test_clean_sessions_are_ok_and_ok_means_within_tolerance(fs, kw, min_ok):
                 wrong_ok.append((seed, est["index"], s.load_peak_error, s.peak_error))
             # the elbow position mismatch (integration drift) is reported but decides nothing
             assert not any("elbow position" in r for r in est["quality"]["reasons"])
+            assert not any("turned on the arm" in r for r in est["quality"]["reasons"] + est["quality"]["info"])
     assert np.mean([v == "ok" for v in verdicts]) >= min_ok, verdicts
     assert not wrong_ok
 
@@ -140,3 +145,24 @@ def test_bridged_gaps_outside_the_acceleration_phase_are_info_not_warnings():
     for th in gaps:
         assert th.quality.verdict == "ok"
         assert any("outside the acceleration phase" in i and "bridged" in i for i in th.quality.info)
+
+
+@pytest.mark.parametrize("imu, axis", [("forearm", (0.0, 1.0, 0.0)), ("forearm", (1.0, 0.0, 0.0)),
+                                       ("upper_arm", (0.0, 0.0, 1.0)), ("upper_arm", (0.0, 1.0, 0.0))])
+def test_a_strap_that_slips_is_found_and_the_later_throws_realigned(imu, axis):
+    sim = simulate_session(SimulationSettings(fs_hz=1000.0, n_throws=4, seed=66,
+                                              strap_slip=StrapSlip(imu=imu, angle_deg=8.0, axis_seg=axis)))
+    res, scored = _scored(sim)
+    assert any(f"the {imu.replace('_', ' ')} sensor turned on the arm by 8°" in w for w in res["warnings"])
+    slip_s = sim.truth["faults"]["strap_slip"]["time_s"]
+    after = [(est, s) for est, s in scored if est["start_s"] > slip_s]
+    assert len(after) == 3
+    for est, s in after:
+        assert max(abs(s.load_peak_error[k]) for k in LOADS[:2]) < 0.02, s.load_peak_error
+        assert est["quality"]["verdict"] == "ok"
+        assert any("re-aligned from the data" in i for i in est["quality"]["info"])
+    _, unchecked = _scored(sim, replace(AnalysisSettings(), check_mount=False))
+    worst = max(max(abs(s.load_peak_error[k]) for k in LOADS[:2]) for est, s in unchecked if est["start_s"] > slip_s)
+    worst_rate = max(max(abs(s.timing_error_s[k]["start"]) for k in s.timing_error_s)
+                     for est, s in unchecked if est["start_s"] > slip_s)
+    assert worst > 0.04 or worst_rate > 0.005    # the check measures something

@@ -23,6 +23,7 @@ from .filters import SwitchableFilterSettings, switchable_lowpass
 from .frames import FrameGraph
 from .handedness import mirror_arm, mirror_athlete, mirror_points, mirror_rotation
 from .clipping import ClipSettings, GyroRecovery, clipped_axes, recover_gyro
+from .mount import ImuAtStills, MountCheck, MountSettings, mount_check
 from .quality import ElbowResidual, QualitySettings, elbow_acceleration_residual, find_gaps, runs_s
 from .recording import STANDARD_GRAVITY_MPS2, ArmRecording, ImuRecording
 from .results import TIMING_KEYS, Peak, SessionResult, ThrowQuality, ThrowResult
@@ -64,6 +65,9 @@ class AnalysisSettings:
     filter: SwitchableFilterSettings = field(default_factory=SwitchableFilterSettings)
     quality: QualitySettings = field(default_factory=QualitySettings)
     clipping: ClipSettings = field(default_factory=ClipSettings)
+    mount: MountSettings = field(default_factory=MountSettings)
+    check_mount: bool = True         # strap slip: detect a sensor turning on its segment and re-align (mount.py)
+    max_slip_in_throw_deg: float = 4.0   # a slip inside a throw's motion larger than this makes the throw bad
     recover_clipped: bool = True     # reconstruct clipped gyroscope runs where the physics allows (clipping.py)
     ball_mass_kg: float = 0.0        # a ball at the hand until release (the peak of internal rotation)
     seed_simplified_dynamics: bool = False  # the seed's eqs 66/68 instead of full Newton–Euler
@@ -265,7 +269,7 @@ class _ThrowKinematics:
 
 
 def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0: int, i1: int,
-                      settings: AnalysisSettings) -> _ThrowKinematics:
+                      settings: AnalysisSettings, R_seg_imu: dict[str, np.ndarray] | None = None) -> _ThrowKinematics:
     """Initial attitude → strapdown → the frames graph (seed Fig. 17) for one throw window."""
     t = ctx["upper_arm"].imu.t_s[i0:i1]
     gyr, R0, acc_free, g_here, warnings, notes, sources = {}, {}, {}, [], [], [], {}
@@ -284,7 +288,8 @@ def _throw_kinematics(ctx: dict[str, _ImuContext], pre: Window, post: Window, i0
     graph = FrameGraph()
     for k, name in enumerate(IMUS):
         graph.add_transform("g", IMU_FRAME[name], R_g_imus[:, k])
-        graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name], ctx[name].alignment.R_seg_imu)
+        graph.add_transform(SEGMENT_FRAME[name], IMU_FRAME[name],
+                            ctx[name].alignment.R_seg_imu if R_seg_imu is None else R_seg_imu[name])
     R_g_imu = {name: graph.rotation("g", IMU_FRAME[name]) for name in IMUS}
     for name, g in zip(IMUS, g_here):
         acc_free[name] = free_acceleration(R_g_imu[name], ctx[name].imu.acc_mps2[i0:i1], g)
@@ -454,15 +459,89 @@ def _clip_reasons(t: np.ndarray, clipped: dict[str, np.ndarray], recovery: dict[
     return bad, warn, sorted(unreliable), runs_by
 
 
+@dataclass(frozen=True)
+class _Mounts:
+    """The session's mount check (module mount) and the still windows it indexes."""
+
+    check: MountCheck
+    stills: tuple[Window, ...]
+
+
+def _mount_check(ctx: dict[str, _ImuContext], layout: SessionLayout, t_s: np.ndarray,
+                 clipped: dict[str, np.ndarray], settings: AnalysisSettings) -> _Mounts:
+    """Strap slip: the mount check over the stills from the alignment posture on (its gyro-propagated attitudes
+    are the ones the heading checks use: computed once per session)."""
+    stills = layout.stills[layout.stills.index(layout.neutral):]
+    imus = []
+    for name in IMUS:
+        c = ctx[name]
+        R_at = c.gyro_R_at_still()
+        imus.append(ImuAtStills(c.imu.gyr_rps, c.imu.acc_mps2, np.stack([c.means.of("gyr_rps", w) for w in stills]),
+                                np.stack([R_at[w.i0] for w in stills]), c.alignment.R_seg_imu))
+    still_t = np.array([ctx["upper_arm"].means.of("t_s", w) for w in stills])
+    chk = mount_check(t_s, stills, still_t, *imus, settings.mount,
+                      gyro_clipped=clipped["upper_arm_gyroscope"] | clipped["forearm_gyroscope"],
+                      acc_clipped=clipped["upper_arm_accelerometer"] | clipped["forearm_accelerometer"])
+    return _Mounts(chk, stills)
+
+
+def _mount_of_throw(mount: _Mounts | None, pre: Window, post: Window, t_s: np.ndarray, settings: AnalysisSettings
+                    ) -> tuple[dict[str, np.ndarray] | None, list[str], list[str], list[str]]:
+    """The mounts a throw is analysed with (re-aligned after a slip, None = the trial's) and its strap-slip
+    reasons: (R_seg_imu, bad, warn, info). A slip whose best place lies inside the throw's motion and is larger
+    than ``max_slip_in_throw_deg`` (≈ 10 % of the varus peak) makes it bad; one that may have happened there
+    warns; one before it was re-aligned (info; a warning when the data cannot tell which sensor moved)."""
+    if mount is None or pre not in mount.stills or post not in mount.stills:
+        return None, [], [], []
+    t0_s, t1_s = float(t_s[pre.i1 - 1]), float(t_s[post.i0])
+    chk = mount.check
+    k, k2 = mount.stills.index(pre), mount.stills.index(post)
+    bad, warn, info = [], [], []
+    for sl in chk.slips:
+        first, last = sl.possible_after_stills
+        who = f"the {sl.imu.replace('_', ' ')} sensor" if sl.imu else "a sensor"
+        if first < k2 and last >= k:      # it may have happened during this throw's motion
+            during = t0_s <= sl.time_s <= t1_s   # its best place (NaN: not known) inside the throw's motion
+            what = (f"{who} turned on the arm by {sl.angle_deg:.0f}° between {sl.between_s[0]:.1f} s and "
+                    f"{sl.between_s[1]:.1f} s, {'during' if during else 'possibly during'} this throw")
+            if during and sl.angle_deg > settings.max_slip_in_throw_deg:
+                bad.append(f"{what}: its rates, loads and paths are not reliable")
+            else:
+                warn.append(f"{what}: loads may be off by a few %")
+        elif last < k:                    # before this throw: re-aligned
+            what = (f"{who} turned on the arm by {sl.angle_deg:.0f}° between {sl.between_s[0]:.1f} s and "
+                    f"{sl.between_s[1]:.1f} s (a strap or sleeve that slipped): re-aligned from the data")
+            (info if sl.imu else warn).append(what)
+    suspect = [g for g in range(k, k2) if g < chk.motion_suspect.size and chk.motion_suspect[g]]
+    if suspect and not bad and not warn:
+        warn.append("a sensor may have moved on the arm during this throw (the elbow's angles do not fit the "
+                    "joint there): loads may be off")
+    return {n: chk.R_seg_imu[n][k] for n in IMUS}, bad, warn, info
+
+
+def _with_reasons(q: ThrowQuality, bad: list[str], warn: list[str], info: list[str],
+                  unreliable: tuple[str, ...]) -> ThrowQuality:
+    """``q`` with more reasons (the bad ones first, as always) and its verdict recomputed."""
+    if not (bad or warn or info):
+        return q
+    n_bad = q.n_bad + len(bad)
+    reasons = q.reasons[:q.n_bad] + tuple(bad) + q.reasons[q.n_bad:] + tuple(warn)
+    return replace(q, reasons=reasons, n_bad=n_bad, info=q.info + tuple(info),
+                   unreliable=tuple(sorted(set(q.unreliable) | set(unreliable))),
+                   verdict="bad" if n_bad else "warn" if reasons else "ok")
+
+
 def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], clipped: dict[str, np.ndarray],
-                   recovery: dict[str, GyroRecovery],
+                   recovery: dict[str, GyroRecovery], mount: "_Mounts | None",
                    athlete: Athlete, settings: AnalysisSettings, fs: float, mirrored: bool) -> ThrowResult:
     """One throw, in right-arm data (``athlete`` already mirrored for a left arm); outputs mirrored back."""
     pre, post = layout.before[j], layout.after[j]
     margin = int(round(settings.segmentation.window_margin_s * fs))
     i0 = max(pre.i1 - margin, pre.i0 + pre.n // 2)
     i1 = min(post.i0 + margin, post.i0 + post.n // 2)
-    kin = _throw_kinematics(ctx, pre, post, i0, i1, settings)
+    R_seg_imu, mount_bad, mount_warn, mount_info = _mount_of_throw(mount, pre, post, ctx["upper_arm"].imu.t_s,
+                                                                    settings)
+    kin = _throw_kinematics(ctx, pre, post, i0, i1, settings, R_seg_imu)
     t = kin.t
     ua, fa = athlete.upper_arm, athlete.forearm
     k = (ua.length_m / float(np.linalg.norm(ua.sensor_position_m))) if settings.upper_arm_k_factor else 1.0
@@ -477,6 +556,9 @@ def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], c
                     ua.sensor_position_m, fa.sensor_position_m, ua.length_m, fa.length_m, settings.elbow_weight)
     quality = _throw_quality(t, fs, timing, {n: m[i0:i1] for n, m in clipped.items()}, recovery,
                              path.elbow_mismatch_m, kin, settings.quality, residual)
+    quality = _with_reasons(quality, mount_bad, mount_warn, mount_info,
+                            ("loads", "paths", "elbow_extension", "forearm_pronation", "upper_arm_internal_rotation")
+                            if mount_bad else ())
     R_g_um, R_g_fm = kin.R_g_um, kin.R_g_fm
     omega_um, omega_fm = kin.omega_g["upper_arm"], kin.omega_g["forearm"]
     if mirrored:
@@ -608,13 +690,25 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if not layout.throws:
         warnings.append("no throws found: a throw starts from at least 1 s standing still and is much faster "
                         "than the moves between postures")
+    mount = None
+    if settings.check_mount and layout.neutral is not None and layout.throws:
+        report("checking the sensors' mounts", 0.15)
+        mount = _mount_check(ctx, layout, rec.t_s, clipped, settings)
+        for sl in mount.check.slips:
+            who = f"the {sl.imu.replace('_', ' ')} sensor" if sl.imu else "a sensor (which one the data cannot tell)"
+            warnings.append(f"{who} turned on the arm by {sl.angle_deg:.0f}° between {sl.between_s[0]:.1f} s and "
+                            f"{sl.between_s[1]:.1f} s (a strap or sleeve that slipped): the throws after it were "
+                            "re-aligned from the data")
     throws = []
     for j in range(len(layout.throws)):
         report(f"throw {j + 1} of {len(layout.throws)}", 0.2 + 0.8 * j / len(layout.throws))
-        throws.append(_analyze_throw(layout, j, ctx, clipped, recovery, body, settings, fs, mirrored))
+        throws.append(_analyze_throw(layout, j, ctx, clipped, recovery, mount, body, settings, fs, mirrored))
     report("done", 1.0)
     t = recording.t_s
     alignment = {k: c.alignment for k, c in ctx.items()}
+    if mount is not None and mount.check.slips:   # after a slip: the mounts in force at the end (what a later
+        # session reusing this setup's alignment finds on the arm); the trial's figures are kept
+        alignment = {k: replace(a, R_seg_imu=mount.check.R_seg_imu[k][-1]) for k, a in alignment.items()}
     mag_refs = {k: c.mag_ref_g for k, c in ctx.items()}
     if mirrored:  # report in the athlete's own (physical) frames
         alignment = {k: replace(a, R_seg_imu=mirror_rotation(a.R_seg_imu)) for k, a in alignment.items()}
