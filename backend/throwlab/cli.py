@@ -72,10 +72,25 @@ def _summary(res) -> str:
     return "\n".join(lines)
 
 
+def _check_finite(res) -> None:
+    """Raise NonFiniteResult when a number the table prints is NaN or infinite."""
+    import math
+
+    from .formats.results_json import NonFiniteResult
+
+    for i, th in enumerate(res.throws):
+        values = {"start_s": th.start_s, "end_s": th.end_s,
+                  **{f"kinetics.peaks.{k}.value": p.value for k, p in th.peaks.items()},
+                  **{f"timing.{k}.peak_dps": lobe.peak_dps for k, lobe in th.timing.items() if lobe}}
+        for key, v in values.items():
+            if not math.isfinite(v):
+                raise NonFiniteResult(f"throws[{i}].{key}")
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .formats.bundle import load_bundle
     from .formats.errors import InputError
-    from .formats.results_json import session_to_dict, write_json_atomic
+    from .formats.results_json import NonFiniteResult, session_to_dict, write_json_atomic
     from .motion.errors import AnalysisError
     from .motion.pipeline import analyze_session
 
@@ -109,8 +124,12 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         progress.done()
         return _fail(f"{args.bundle}: {e}")
     progress.done()
-    if args.json:
-        write_json_atomic(args.json, session_to_dict(result))
+    try:  # strict JSON and a table of numbers: a NaN is an error, not a result
+        if args.json:
+            write_json_atomic(args.json, session_to_dict(result))
+        _check_finite(result)
+    except NonFiniteResult as e:
+        return _fail(f"{args.bundle}: {e}")
     print(_summary(result))
     if args.json:
         print(f"results written to {args.json}")

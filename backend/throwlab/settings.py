@@ -9,6 +9,13 @@ variable                        meaning (default)
 ``THROWLAB_SECRET_KEY``         signs CSRF tokens; when unset, generated once and kept in
                                 ``<data dir>/secret_key`` (mode 0600)
 ``THROWLAB_MAX_UPLOAD_MB``      largest request body accepted, MB (200); larger ones get 413
+``THROWLAB_MAX_MEMBER_MB``      largest file of a bundle once unpacked, MB (256: ~40 min of a 1 kHz sensor file);
+                                a zip member declaring more is refused (422) before it is unpacked, one that
+                                unpacks to more is cut off there
+``THROWLAB_MAX_UNPACKED_MB``    largest bundle once unpacked, all its files together, MB (512)
+``THROWLAB_MAX_BUNDLE_FILES``   most entries of a bundle zip, or files of an upload (100; at most 1000)
+``THROWLAB_MAX_SAMPLES``        most samples of one sensor in a session (2 000 000: 33 min at 1 kHz; an analysis
+                                needs ~0.7 kB per sample)
 ``THROWLAB_WORKERS``            analysis worker processes (CPU count − 1, at least 1); the pool has one more
                                 process so that upload validation never waits behind an analysis
 ``THROWLAB_JOB_LEASE_S``        a running job's lease (30 s), renewed every lease/4 by the server; a job whose
@@ -61,6 +68,10 @@ class ServerSettings(BaseSettings):
     data_dir: Path | None = None
     secret_key: SecretStr | None = None
     max_upload_mb: float = Field(200.0, gt=0)
+    max_member_mb: float = Field(256.0, gt=0)
+    max_unpacked_mb: float = Field(512.0, gt=0)
+    max_bundle_files: int = Field(100, ge=2, le=1000)  # 4 SQL variables per file in one INSERT (limit 32766)
+    max_samples: int = Field(2_000_000, ge=100)
     workers: int = Field(default_factory=_default_workers, ge=1, le=64)
     job_lease_s: float = Field(30.0, gt=0.5)
     job_max_attempts: int = Field(3, ge=1)
@@ -97,6 +108,15 @@ class ServerSettings(BaseSettings):
     @property
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
+
+    @property
+    def bundle_limits(self):
+        """What an uploaded bundle may hold (:class:`throwlab.formats.bundle.BundleLimits`)."""
+        from throwlab.formats.bundle import BundleLimits
+
+        return BundleLimits(max_member_bytes=int(self.max_member_mb * 1024 * 1024),
+                            max_total_bytes=int(self.max_unpacked_mb * 1024 * 1024),
+                            max_members=self.max_bundle_files, max_samples=self.max_samples)
 
     def prepare(self) -> "ServerSettings":
         """Create the data folder and the database's folder; return settings with a secret key.

@@ -50,7 +50,7 @@ def csv_rows(n: int = 5, mag: bool = True, dt_s: float = 0.01) -> list[str]:
     """Simple valid data rows (file units) as text, one per sample."""
     rows = []
     for i in range(n):
-        vals = [f"{i * dt_s:.7f}"] + [f"{0.5 * i + j:.6g}" for j in range(9 if mag else 6)]
+        vals = [f"{i * dt_s:.7f}"] + [f"{0.5 * (i % 10_000) + j:.6g}" for j in range(9 if mag else 6)]
         rows.append(",".join(vals))
     return rows
 

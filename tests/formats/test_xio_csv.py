@@ -56,18 +56,21 @@ def test_real_sample_matches_python_float_exactly(xio_sample):
 
 # ------------------------------------------------------------------------------------- exact conversion
 
+# Every text within ±1e4, the plausible range of every sensor column (larger values are refused:
+# test_values_outside_the_plausible_range_are_refused).
+LIM = 1e4
 number_texts = st.one_of(
-    st.floats(allow_nan=False, allow_infinity=False, width=64).map(repr),
-    st.floats(allow_nan=False, allow_infinity=False, width=32).map(lambda x: f"{x:.9g}"),
-    st.floats(min_value=-1e6, max_value=1e6).map(lambda x: f"{x:.7f}"),
-    st.floats(min_value=-1e30, max_value=1e30).map(lambda x: f"{x:E}"),
-    st.floats(min_value=-1e5, max_value=1e5).map(lambda x: f"{x:+.3e}"),
-    st.integers(min_value=-(10**20), max_value=10**20).map(str),
-    st.builds(lambda i, f: f"{i}.{f}", st.integers(0, 10**8), st.integers(0, 10**12)),
-    st.builds(lambda f, e: f".{f}e{e}", st.integers(0, 10**6), st.integers(-330, 330)),
-    st.sampled_from(["5.", ".5", "-.5", "+5", "-0", "0.000", "1e5", "1E+05", "7e-400", "00012.5000",
-                     "123456789012345678", "0.12345678901234567890123", "4.9e-324", "1.5e300"]),
-).filter(lambda text: abs(float(text)) < 1e300)  # larger values overflow when converted from g to m/s²
+    st.floats(min_value=-LIM, max_value=LIM, width=64).map(repr),
+    st.floats(min_value=-LIM, max_value=LIM, width=32).map(lambda x: f"{x:.9g}"),
+    st.floats(min_value=-LIM, max_value=LIM).map(lambda x: f"{x:.7f}"),
+    st.floats(min_value=-LIM, max_value=LIM).map(lambda x: f"{x:E}"),
+    st.floats(min_value=-LIM, max_value=LIM).map(lambda x: f"{x:+.3e}"),
+    st.integers(min_value=-10**4, max_value=10**4).map(str),
+    st.builds(lambda i, f: f"{i}.{f}", st.integers(0, 9999), st.integers(0, 10**12)),
+    st.builds(lambda f, e: f".{f}e{e}", st.integers(0, 10**6), st.integers(-330, -3)),
+    st.sampled_from(["5.", ".5", "-.5", "+5", "-0", "0.000", "1e4", "1E+04", "7e-400", "00012.5000",
+                     "000000000000000001234", "0.12345678901234567890123", "4.9e-324", "1.5e-300"]),
+).filter(lambda text: abs(float(text)) <= LIM)  # %E / %+.3e may round up just past the limit
 
 
 @settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -98,7 +101,7 @@ def test_many_chunks_parse_exactly(h):
 
 # ----------------------------------------------------------------------------------------- round trips
 
-finite32 = st.floats(min_value=-1e6, max_value=1e6, allow_nan=False, width=32)
+finite32 = st.floats(min_value=-1e4, max_value=1e4, allow_nan=False, width=32)  # within every sensor's range
 
 
 @settings(max_examples=40, deadline=None)
@@ -138,14 +141,14 @@ def test_write_to_file_and_header_without_mag(tmp_path, h):
 
 def test_writer_keeps_fast_timestamps_strictly_increasing():
     n = 1000
-    for dt_s, decimals in ((1 / 2000, 7), (2e-9, 9)):
+    for dt_s, decimals in ((1 / 2000, 7), (1.05e-6, 9)):
         t_s = 1234.0 + np.arange(n) * dt_s
         rec = ImuRecording(t_s, np.zeros((n, 3)), np.zeros((n, 3)))
         text = format_xio_csv(rec)
         first_time = text.split("\n")[1].split(",")[0]
         assert len(first_time.split(".")[1]) == decimals
         back = read_xio_csv(text.encode(), name="fast.csv")
-        assert np.all(np.diff(back.t_s) > 0)
+        assert np.all(np.diff(back.t_s) >= 1e-6)
 
 
 def test_writer_refuses_what_it_could_not_read_back():
@@ -154,6 +157,10 @@ def test_writer_refuses_what_it_could_not_read_back():
         format_xio_csv(ImuRecording(t_s, np.full((3, 3), np.nan), np.zeros((3, 3))))
     with pytest.raises(ValueError, match="strictly increasing"):
         format_xio_csv(ImuRecording(np.array([0.0, 0.0, 1.0]), np.zeros((3, 3)), np.zeros((3, 3))))
+    with pytest.raises(ValueError, match="closer than 1 µs"):
+        format_xio_csv(ImuRecording(np.arange(3) * 2e-9, np.zeros((3, 3)), np.zeros((3, 3))))
+    with pytest.raises(ValueError, match="Gyroscope Y"):
+        format_xio_csv(ImuRecording(t_s, np.array([[0, 0, 0], [0, 1e300, 0], [0, 0, 0]]), np.zeros((3, 3))))
 
 
 def test_reader_does_not_share_memory_between_outputs(h):

@@ -300,7 +300,11 @@ def test_coverage_measure_reference_values():
 
 # ------------------------------------------------------------------------------------------ JSON file
 def _cal_strategy():
-    section = st.one_of(st.none(), well_conditioned)
+    # offsets a calibration.json accepts (calibration_json.MAX_ABS_OFFSET): ±30 in SI is 1719 °/s, 3.1 g, 30 µT
+    plausible = st.tuples(st.lists(st.floats(-0.2, 0.2), min_size=9, max_size=9),
+                          st.lists(st.floats(-30, 30), min_size=3, max_size=3),
+                          ).map(lambda t: SensorCalibration(np.array(t[1]), np.eye(3) + np.array(t[0]).reshape(3, 3)))
+    section = st.one_of(st.none(), plausible)
     return st.builds(ImuCalibration, section, section, section)
 
 

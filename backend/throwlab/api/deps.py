@@ -25,7 +25,7 @@ from throwlab.settings import ServerSettings
 from throwlab.store.db import Database
 from throwlab.store.raw import RawStore
 
-from .schemas import MAX_PAGE
+from .schemas import MAX_PAGE, SafeInt
 
 SESSION_COOKIE = "throwlab_session"
 CSRF_COOKIE = "throwlab_csrf"
@@ -164,11 +164,11 @@ AdminUser = Annotated[User, Depends(require_roles("admin"))]
 
 class PageQuery(BaseModel):
     limit: int = Field(50, ge=1, le=MAX_PAGE)
-    offset: int = Field(0, ge=0)
+    offset: SafeInt = Field(0, ge=0)
 
 
 def page_params(limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
-                offset: Annotated[int, Query(ge=0)] = 0) -> PageQuery:
+                offset: Annotated[SafeInt, Query(ge=0)] = 0) -> PageQuery:
     return PageQuery(limit=limit, offset=offset)
 
 

@@ -41,7 +41,7 @@ from throwlab.store.lock import ServerLock
 from throwlab.store.migrate import migrate
 from throwlab.store.raw import LocalRawStore
 
-from .limits import BodySizeLimit
+from .limits import BodySizeLimit, StrictJsonBody
 from .routes import athletes, auth, dashboard, flags, jobs, live, live_view, sensors, sessions, teams, throws, users
 
 API_PREFIX = "/api/v1"
@@ -125,6 +125,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                               "`POST /api/v1/auth/login` (cookie + CSRF token) or use a bearer token "
                               "(`POST /api/v1/auth/tokens`).",
                   openapi_tags=[{"name": "live", "description": live.WEBSOCKET_DOC}])
+    app.add_middleware(StrictJsonBody, max_bytes=settings.max_upload_bytes)  # inside the size limit
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
 
     @app.exception_handler(ServiceError)

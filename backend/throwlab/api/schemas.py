@@ -5,8 +5,9 @@ from __future__ import annotations
 
 import json
 from datetime import date, datetime
-from typing import Any, Generic, Literal, TypeVar
+from typing import Annotated, Any, Generic, Literal, TypeVar
 
+import annotated_types
 from pydantic import BaseModel, ConfigDict, Field
 
 from throwlab.jobs.metrics import METRIC_COLUMNS
@@ -16,6 +17,12 @@ Handedness = Literal["right", "left"]
 T = TypeVar("T")
 
 MAX_PAGE = 500
+#: Every integer the API takes (ids, offsets, counts) is a ``SafeInt``: within ±(2^53 − 1), the range every JSON
+#: client holds exactly (I-JSON, RFC 7493) and well inside SQLite's 64-bit INTEGER, whose driver raises
+#: OverflowError (a 500) from 2^63 on. Beyond it: 422. (2^53 − 1 is also exact as the float the OpenAPI
+#: document publishes as ``maximum``.)
+SAFE_INT_MAX = 2**53 - 1
+SafeInt = Annotated[int, annotated_types.Interval(ge=-SAFE_INT_MAX, le=SAFE_INT_MAX)]
 
 
 class Page(BaseModel, Generic[T]):
@@ -106,8 +113,8 @@ class FlagRules(BaseModel):
                                                            "this (N·m); null: rule off")
     varus_baseline_pct: float | None = Field(15.0, description="flag throws this many percent above the athlete's "
                                                                "baseline; null: rule off")
-    baseline_min_throws: int = Field(10, ge=1, description="earlier throws needed before the baseline counts")
-    baseline_window: int = Field(50, ge=1, description="the baseline is the median of this many earlier throws")
+    baseline_min_throws: SafeInt = Field(10, ge=1, description="earlier throws needed before the baseline counts")
+    baseline_window: SafeInt = Field(50, ge=1, description="the baseline is the median of this many earlier throws")
 
 
 class TeamCreate(FlagRules):
@@ -118,8 +125,8 @@ class TeamUpdate(BaseModel):
     name: str | None = Field(None, min_length=1, max_length=200)
     varus_limit_nm: float | None = None
     varus_baseline_pct: float | None = None
-    baseline_min_throws: int | None = Field(None, ge=1)
-    baseline_window: int | None = Field(None, ge=1)
+    baseline_min_throws: SafeInt | None = Field(None, ge=1)
+    baseline_window: SafeInt | None = Field(None, ge=1)
 
 
 class TeamPublic(FlagRules):
@@ -147,13 +154,13 @@ class SegmentBody(BaseModel):
 
 
 class AthleteCreate(BaseModel):
-    team_id: int
+    team_id: SafeInt
     name: str = Field(min_length=1, max_length=200)
     handedness: Handedness = "right"
     body_mass_kg: float | None = None
     upper_arm: SegmentBody | None = None
     forearm: SegmentBody | None = None
-    user_id: int | None = Field(None, description="the linked player account (admin only)")
+    user_id: SafeInt | None = Field(None, description="the linked player account (admin only)")
 
     def body(self) -> dict:
         out: dict = {"handedness": self.handedness, "body_mass_kg": self.body_mass_kg}
@@ -166,12 +173,12 @@ class AthleteCreate(BaseModel):
 
 class AthleteUpdate(BaseModel):
     name: str | None = Field(None, min_length=1, max_length=200)
-    team_id: int | None = None
+    team_id: SafeInt | None = None
     handedness: Handedness | None = None
     body_mass_kg: float | None = None
     upper_arm: SegmentBody | None = None
     forearm: SegmentBody | None = None
-    user_id: int | None = None
+    user_id: SafeInt | None = None
 
     def changes(self) -> dict:
         sent = self.model_fields_set
@@ -210,7 +217,7 @@ class AthletePublic(BaseModel):
 
 
 class SensorCreate(BaseModel):
-    team_id: int
+    team_id: SafeInt
     serial: str = Field(min_length=1, max_length=100)
     model: str = ""
 
@@ -243,10 +250,10 @@ class CalibrationPublic(BaseModel):
 
 
 class SetupCreate(BaseModel):
-    athlete_id: int
+    athlete_id: SafeInt
     date: date
-    upper_arm_sensor_id: int | None = None
-    forearm_sensor_id: int | None = None
+    upper_arm_sensor_id: SafeInt | None = None
+    forearm_sensor_id: SafeInt | None = None
     placement: dict = Field(default_factory=dict, description="free-form: where and how the sensors sat")
 
 
@@ -347,9 +354,9 @@ class ThrowQuery(BaseModel):
     """Filters, sort and page of ``GET /throws``; metric bounds are inclusive."""
 
     model_config = ConfigDict(extra="forbid")
-    athlete_id: list[int] = Field(default_factory=list, description="repeat for several athletes")
-    team_id: int | None = None
-    session_id: int | None = None
+    athlete_id: list[SafeInt] = Field(default_factory=list, description="repeat for several athletes")
+    team_id: SafeInt | None = None
+    session_id: SafeInt | None = None
     date_from: date | None = Field(None, description="recorded on or after (UTC date)")
     date_to: date | None = Field(None, description="recorded on or before (UTC date)")
     quality: list[Literal["ok", "warn", "bad"]] = Field(default_factory=list)
@@ -372,7 +379,7 @@ class ThrowQuery(BaseModel):
     max_arm_slot_deg: float | None = None
     sort: SortField = Field("-recorded_at", description="a field, '-' first for descending")
     limit: int = Field(50, ge=1, le=MAX_PAGE)
-    offset: int = Field(0, ge=0)
+    offset: SafeInt = Field(0, ge=0)
 
     def bounds(self) -> tuple[dict[str, float], dict[str, float]]:
         lo = {c: getattr(self, f"min_{c}") for c in METRIC_COLUMNS if getattr(self, f"min_{c}") is not None}
@@ -442,7 +449,7 @@ class ThrowDetail(BaseModel):
 
 
 class FlagCreate(BaseModel):
-    throw_id: int
+    throw_id: SafeInt
     note: str = Field(min_length=1, max_length=2000)
 
 
@@ -462,8 +469,8 @@ class LiveCreate(BaseModel):
     """A new live session (docs/live_api.md)."""
 
     model_config = ConfigDict(extra="forbid")
-    athlete_id: int | None = Field(None, description="whose session (a player: defaults to themselves)")
-    setup_id: int | None = Field(None, description="a sensor setup of the same day (its sensors' calibrations "
+    athlete_id: SafeInt | None = Field(None, description="whose session (a player: defaults to themselves)")
+    setup_id: SafeInt | None = Field(None, description="a sensor setup of the same day (its sensors' calibrations "
                                                    "are applied; its alignment is reused when the stream has no "
                                                    "alignment trial)")
     recorded_at: datetime | None = Field(None, description="when the recording starts (default: now); send it with "

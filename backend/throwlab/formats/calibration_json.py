@@ -46,8 +46,14 @@ SECTIONS: dict[str, tuple[str, float, str]] = {
     "accelerometer": ("offset_g", STANDARD_GRAVITY_MPS2, "g"),
     "magnetometer": ("offset_ut", 1.0, "µT"),
 }
+#: Largest accepted offset per section, file units (each axis): a sensor's full range (±2000 °/s, ±16 g,
+#: ±5000 µT). Real biases are a few °/s, < 0.1 g and a few hundred µT; an offset beyond the range the sensor
+#: measures is not a calibration (and 1e300 would overflow the analysis).
+MAX_ABS_OFFSET: dict[str, float] = {"gyroscope": 2000.0, "accelerometer": 16.0, "magnetometer": 5000.0}
 #: Largest condition number accepted for a calibration matrix (a real one is ≈ 1).
 MAX_CONDITION = 1e6
+#: The scale factors a matrix may apply (its singular values): a real one is within a few % of 1.
+SCALE_RANGE = (0.1, 10.0)
 
 
 def _join(path: str, key: str) -> str:
@@ -76,6 +82,11 @@ def _parse_section(obj: Any, name: str, file: str, path: str) -> SensorCalibrati
         v = obj[offset_key]
         if not (isinstance(v, list) and len(v) == 3 and all(_is_number(x) for x in v)):
             raise InputError(file, f"must be a list of 3 numbers ({unit})", field=_join(path, offset_key))
+        limit = MAX_ABS_OFFSET[name]
+        if not all(abs(x) <= limit for x in v):
+            raise InputError(file, f"an offset of {max(abs(x) for x in v):g} {unit} is not a calibration (at most "
+                                   f"±{limit:g} {unit} per axis; the values are in {unit})",
+                             field=_join(path, offset_key))
         offset = np.array(v, dtype=float) * to_si
     matrix = np.eye(3)
     if "matrix" in obj:
@@ -85,10 +96,18 @@ def _parse_section(obj: Any, name: str, file: str, path: str) -> SensorCalibrati
                 and all(isinstance(r, list) and len(r) == 3 and all(_is_number(x) for x in r) for r in v)):
             raise InputError(file, "must be 3 lists of 3 numbers", field=fp)
         matrix = np.array(v, dtype=float)
+        if not (np.abs(matrix) <= SCALE_RANGE[1]).all():  # before the SVD, which huge values overflow
+            raise InputError(file, f"an entry of {float(np.abs(matrix).max()):g} is not a calibration: a "
+                                   f"calibration matrix is close to the identity", field=fp)
         cond = np.linalg.cond(matrix)
         if not np.isfinite(cond) or cond > MAX_CONDITION:
             raise InputError(file, "the matrix is singular (it would lose a direction); a calibration matrix "
                                    "is close to the identity", field=fp)
+        scales = np.linalg.svd(matrix, compute_uv=False)
+        if not (SCALE_RANGE[0] <= scales.min() and scales.max() <= SCALE_RANGE[1]):
+            raise InputError(file, f"the matrix scales by {scales.min():.3g}–{scales.max():.3g}; a calibration "
+                                   f"matrix is close to the identity (scales {SCALE_RANGE[0]:g}–"
+                                   f"{SCALE_RANGE[1]:g} accepted)", field=fp)
     return SensorCalibration(offset, matrix)
 
 
@@ -104,8 +123,9 @@ def parse_imu_calibration(obj: Any, file: str, path: str = "") -> ImuCalibration
         ImuCalibration in SI units (offsets rad/s, m/s², µT); absent sections are None.
 
     Raises:
-        InputError: not an object, an unknown key, an offset that is not 3 numbers, a matrix that is not
-            3 × 3 finite numbers or is singular, or a ``fit`` that is not an object.
+        InputError: not an object, an unknown key, an offset that is not 3 numbers or beyond
+            :data:`MAX_ABS_OFFSET`, a matrix that is not 3 × 3 finite numbers, is singular or scales outside
+            :data:`SCALE_RANGE`, or a ``fit`` that is not an object or holds NaN / Infinity.
     """
     if not isinstance(obj, dict):
         raise InputError(file, "must be an object with the sections gyroscope, accelerometer, magnetometer",
@@ -116,8 +136,26 @@ def parse_imu_calibration(obj: Any, file: str, path: str = "") -> ImuCalibration
             raise _unknown_key(key, allowed, file, path, "section")
     if "fit" in obj and not isinstance(obj["fit"], dict):
         raise InputError(file, "must be an object (how each section was fitted)", field=_join(path, "fit"))
+    if "fit" in obj:
+        bad = _non_finite_at(obj["fit"], _join(path, "fit"))
+        if bad is not None:
+            raise InputError(file, "NaN and Infinity are not JSON numbers; write null or a number", field=bad)
     parts = {name: _parse_section(obj[name], name, file, _join(path, name)) for name in SECTIONS if name in obj}
     return ImuCalibration(**parts)
+
+
+def _non_finite_at(v: Any, path: str) -> str | None:
+    """The JSON path of the first NaN or ±Infinity inside ``v`` (free-form JSON), or None."""
+    stack = [(v, path)]
+    while stack:
+        x, p = stack.pop()
+        if isinstance(x, float) and not math.isfinite(x):
+            return p
+        if isinstance(x, dict):
+            stack.extend((val, _join(p, str(k))) for k, val in reversed(list(x.items())))
+        elif isinstance(x, list):
+            stack.extend((val, f"{p}[{i}]") for i, val in reversed(list(enumerate(x))))
+    return None
 
 
 def _loads(content: bytes | str, file: str) -> Any:
@@ -127,6 +165,8 @@ def _loads(content: bytes | str, file: str) -> Any:
         raise InputError(file, "is not UTF-8 text") from None
     except json.JSONDecodeError as e:
         raise InputError(file, f"not valid JSON: {e.msg} (column {e.colno})", line=e.lineno) from None
+    except RecursionError:
+        raise InputError(file, "not a calibration file: lists or objects nested too deeply") from None
 
 
 def parse_bundle_calibration(content: bytes, file: str = CALIBRATION_FILE) -> dict[str, ImuCalibration]:

@@ -117,8 +117,57 @@ def session_to_dict(res: SessionResult) -> dict:
     }
 
 
+class NonFiniteResult(ValueError):
+    """A result holds NaN or ±Infinity, which JSON cannot carry (``json.dumps`` would write the invalid tokens
+    ``NaN`` / ``Infinity``); ``path`` names the first such value, e.g. ``throws[0].kinetics.peaks.x.value``."""
+
+    def __init__(self, path: str) -> None:
+        self.path = path
+        super().__init__(f"the results hold a value that is not a finite number (NaN or infinity) at {path}; "
+                         f"the recording or the athlete's parameters are outside what the analysis handles")
+
+
+def find_non_finite(obj, path: str = "") -> str | None:
+    """The path of the first NaN or ±Infinity in a JSON-ready value (dicts, lists, floats, numpy arrays), or
+    None when it is strict JSON."""
+    stack = [(obj, path)]
+    while stack:
+        x, p = stack.pop()
+        if isinstance(x, float):
+            if not np.isfinite(x):
+                return p or "the top level"
+        elif isinstance(x, np.ndarray):
+            if x.dtype.kind == "f" and not np.isfinite(x).all():
+                return f"{p}[{int(np.flatnonzero(~np.isfinite(x.ravel()))[0])}]"
+        elif isinstance(x, dict):
+            stack.extend((v, f"{p}.{k}" if p else str(k)) for k, v in reversed(list(x.items())))
+        elif isinstance(x, (list, tuple)):
+            stack.extend((v, f"{p}[{i}]") for i, v in reversed(list(enumerate(x))))
+    return None
+
+
+def dumps_strict(obj, **kwargs) -> str:
+    """``json.dumps(obj, allow_nan=False, **kwargs)``: strict JSON, the output contract's only form.
+
+    Raises:
+        NonFiniteResult: ``obj`` holds NaN or ±Infinity (named by its path).
+    """
+    try:
+        return json.dumps(obj, allow_nan=False, **kwargs)
+    except ValueError:
+        where = find_non_finite(obj)
+        if where is None:
+            raise
+        raise NonFiniteResult(where) from None
+
+
 def write_json_atomic(path: str | os.PathLike, obj: dict) -> None:
-    """Write ``obj`` as JSON to ``path`` through a temporary file: a reader never sees half a file."""
+    """Write ``obj`` as strict JSON to ``path`` through a temporary file: a reader never sees half a file.
+
+    Raises:
+        NonFiniteResult: ``obj`` holds NaN or ±Infinity; nothing is written.
+    """
+    text = dumps_strict(obj, separators=(",", ":"))
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
     try:
@@ -126,7 +175,7 @@ def write_json_atomic(path: str | os.PathLike, obj: dict) -> None:
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a results file is as readable as any other
         with os.fdopen(fd, "w") as f:
-            json.dump(obj, f, separators=(",", ":"))
+            f.write(text)
         os.replace(tmp, path)
     except BaseException:
         os.unlink(tmp)

@@ -129,11 +129,13 @@ class JobRunner:
     # --------------------------------------------------------------------------------------------- uploads
 
     async def check_upload(self, zip_bytes: bytes | None, files: dict[str, bytes] | None,
-                           source: str) -> worker.UploadCheck:
-        """Validate an upload in a worker process (raises InputError with the reader's message)."""
+                           source: str, limits: Any = None) -> worker.UploadCheck:
+        """Validate an upload in a worker process (raises InputError with the reader's message); ``limits``:
+        the server's :class:`~throwlab.formats.bundle.BundleLimits` (default: the reader's)."""
         loop = asyncio.get_running_loop()
         try:
-            return await loop.run_in_executor(self._pool, worker.check_upload, zip_bytes, files, source)
+            return await loop.run_in_executor(self._pool, functools.partial(worker.check_upload, limits=limits),
+                                              zip_bytes, files, source)
         except BrokenProcessPool:
             self._replace_broken_pool()
             raise

@@ -120,15 +120,8 @@ def safe_member_name(name: str) -> str:
     return pure.as_posix()
 
 
-def _write_tree(root: Path, files: dict[str, bytes]) -> None:
-    for name, content in files.items():
-        out = root / safe_member_name(name)
-        out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_bytes(content)
-
-
 def check_upload(zip_bytes: bytes | None, files: dict[str, bytes] | None, source: str,
-                 raw_config: RawStoreConfig | None = None) -> UploadCheck:
+                 raw_config: RawStoreConfig | None = None, limits: Any = None) -> UploadCheck:
     """Validate an upload with the reader and, only if it is valid, put its files into the raw store.
 
     Args:
@@ -136,23 +129,25 @@ def check_upload(zip_bytes: bytes | None, files: dict[str, bytes] | None, source
         files: the bundle's files by name (``upper_arm.csv``, ``forearm.csv``, ``session.json``, …).
         source: the name the user knows the upload by (for messages), e.g. ``session.zip``.
         raw_config: where to store; default the pool's store (set by :func:`init_worker`).
+        limits: a :class:`~throwlab.formats.bundle.BundleLimits` (the server's ``THROWLAB_MAX_*`` settings);
+            default its defaults. A zip over a limit is refused from its directory, before it is unpacked.
 
     Raises:
-        InputError: whatever ``load_bundle`` finds wrong (file, line, field and a readable reason).
+        InputError: whatever ``load_bundle`` finds wrong (file, line, field and a readable reason), names it
+            cannot keep included (see :func:`throwlab.formats.bundle.check_member_names`).
     """
-    from throwlab.formats.bundle import SESSION_FILE, athlete_to_json, load_bundle
+    from throwlab.formats.bundle import SESSION_FILE, BundleLimits, athlete_to_json, load_bundle, load_bundle_files
 
-    with tempfile.TemporaryDirectory(prefix="throwlab-upload-") as tmp:
-        if zip_bytes is not None:
+    limits = limits if limits is not None else BundleLimits()
+    if zip_bytes is not None:
+        with tempfile.TemporaryDirectory(prefix="throwlab-upload-") as tmp:
             path = Path(tmp) / (Path(source).name or "bundle.zip")
             if not path.name.lower().endswith(".zip"):
                 path = path.with_name(path.name + ".zip")
             path.write_bytes(zip_bytes)
-        else:
-            path = Path(tmp) / "uploaded files"
-            path.mkdir()
-            _write_tree(path, files or {})
-        bundle = load_bundle(path)
+            bundle = load_bundle(path, limits)
+    else:  # in memory: the names never touch a file system
+        bundle = load_bundle_files(files or {}, source, limits)
     for name in bundle.raw_files:  # a zip may name members "../x" or "/x"; they could not be written back
         safe_member_name(name)
     raw = _raw_store(raw_config)
@@ -204,14 +199,12 @@ class AnalysisOutput:
 
 
 def _load(files: dict[str, str], raw_config: RawStoreConfig | None):
-    from throwlab.formats.bundle import SESSION_FILE, load_bundle
+    """The stored raw files, loaded from memory (never written out: whatever names the upload check
+    accepted load again), without size limits (they were checked when the files were accepted)."""
+    from throwlab.formats.bundle import NO_LIMITS, SESSION_FILE, load_bundle_files
 
     raw = _raw_store(raw_config)
-    with tempfile.TemporaryDirectory(prefix="throwlab-job-") as tmp:
-        root = Path(tmp) / "bundle"
-        root.mkdir()
-        _write_tree(root, {name: raw.get(sha) for name, sha in files.items()})
-        b = load_bundle(root)
+    b = load_bundle_files({name: raw.get(sha) for name, sha in files.items()}, "the session's files", NO_LIMITS)
     return ParsedBundle(b.recording, b.athlete, b.ball_mass_kg, SESSION_FILE in b.raw_files, b.calibrated)
 
 
@@ -237,7 +230,8 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
         RawDataError: a raw file is missing or damaged.
     """
     from throwlab.formats.bundle import athlete_from_json
-    from throwlab.formats.results_json import session_to_dict
+    from throwlab.formats.results_json import NonFiniteResult, dumps_strict, session_to_dict
+    from throwlab.motion.errors import AnalysisError
     from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment, analyze_session
 
     from .metrics import throw_metrics
@@ -271,7 +265,16 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
     result = analyze_session(recording, athlete, settings, progress=progress, prior=prior)
     _report(job_id, "storing the results", 0.92)
     doc = session_to_dict(result)
-    throws = tuple(
-        ThrowRow(throw_metrics(th), zlib.compress(json.dumps(th, separators=(",", ":")).encode(), RESULT_ZLIB_LEVEL))
-        for th in doc.pop("throws"))
+    rows = []
+    for i, th in enumerate(doc.pop("throws")):  # strict JSON only: a NaN would make the API's answers invalid
+        try:
+            text = dumps_strict(th, separators=(",", ":"))
+        except NonFiniteResult as exc:
+            raise AnalysisError(str(NonFiniteResult(f"throws[{i}].{exc.path}"))) from None
+        rows.append(ThrowRow(throw_metrics(th), zlib.compress(text.encode(), RESULT_ZLIB_LEVEL)))
+    throws = tuple(rows)
+    try:
+        dumps_strict(doc)
+    except NonFiniteResult as exc:
+        raise AnalysisError(str(exc)) from None
     return AnalysisOutput(session=doc, throws=throws, handedness=result.handedness, version=ANALYSIS_VERSION)

@@ -143,9 +143,11 @@ def _parse_recorded_at(recorded_at: datetime | None) -> str:
 
 async def upload_session(db: Database, runner: Any, scope: Scope, *, athlete_id: int | None,
                          recorded_at: datetime | None, setup_id: int | None, notes: str,
-                         bundle: UploadedFile | None, files: list[UploadedFile]) -> tuple[Any, Any]:
+                         bundle: UploadedFile | None, files: list[UploadedFile],
+                         limits: Any = None) -> tuple[Any, Any]:
     """Check an upload with the reader (in a worker process), then store the session, its files and its job
-    in one transaction. Nothing is stored when anything is wrong.
+    in one transaction. Nothing is stored when anything is wrong. ``limits``: what a bundle may hold
+    (:class:`~throwlab.formats.bundle.BundleLimits`, the server's settings; default the reader's).
 
     Raises:
         NotFound / Forbidden: the athlete (or setup) is not the user's to add to.
@@ -173,7 +175,7 @@ async def upload_session(db: Database, runner: Any, scope: Scope, *, athlete_id:
 
     athlete = await asyncio.to_thread(resolve)
     try:
-        check = await runner.check_upload(zip_bytes, separate, source)
+        check = await runner.check_upload(zip_bytes, separate, source, limits)
     except BrokenProcessPool:
         raise Unavailable("a worker process stopped while checking the upload; please send it again") from None
     except InputError as exc:

@@ -7,13 +7,13 @@ from fastapi import APIRouter, status
 from throwlab.services import athletes as svc
 
 from ..deps import DbDep, PageDep, ScopeDep
-from ..schemas import AthleteCreate, AthletePublic, AthleteUpdate, Page
+from ..schemas import AthleteCreate, AthletePublic, AthleteUpdate, Page, SafeInt
 
 router = APIRouter(prefix="/athletes", tags=["athletes"])
 
 
 @router.get("", response_model=Page[AthletePublic])
-def list_athletes(scope: ScopeDep, db: DbDep, page: PageDep, team_id: int | None = None) -> Page[AthletePublic]:
+def list_athletes(scope: ScopeDep, db: DbDep, page: PageDep, team_id: SafeInt | None = None) -> Page[AthletePublic]:
     """The athletes you can see (a player: themselves)."""
     with db.read() as r:
         rows, total = svc.list_athletes(r, scope, page.limit, page.offset, team_id)
@@ -28,12 +28,12 @@ def create_athlete(body: AthleteCreate, scope: ScopeDep, db: DbDep) -> AthletePu
 
 
 @router.get("/{athlete_id}", response_model=AthletePublic)
-def get_athlete(athlete_id: int, scope: ScopeDep, db: DbDep) -> AthletePublic:
+def get_athlete(athlete_id: SafeInt, scope: ScopeDep, db: DbDep) -> AthletePublic:
     with db.read() as r:
         return AthletePublic.of(svc.get_athlete(r, scope, athlete_id))
 
 
 @router.patch("/{athlete_id}", response_model=AthletePublic)
-def update_athlete(athlete_id: int, body: AthleteUpdate, scope: ScopeDep, db: DbDep) -> AthletePublic:
+def update_athlete(athlete_id: SafeInt, body: AthleteUpdate, scope: ScopeDep, db: DbDep) -> AthletePublic:
     with db.write() as w:
         return AthletePublic.of(svc.update_athlete(w, scope, athlete_id, body.changes()))

@@ -8,7 +8,7 @@ from throwlab.services import auth as svc
 from throwlab.services.errors import Unauthorized
 
 from ..deps import CSRF_COOKIE, SESSION_COOKIE, CurrentUser, DbDep, PageDep, SettingsDep
-from ..schemas import LoginRequest, LoginResponse, Page, TokenCreate, TokenCreated, TokenPublic, UserPublic
+from ..schemas import LoginRequest, LoginResponse, Page, SafeInt, TokenCreate, TokenCreated, TokenPublic, UserPublic
 
 router = APIRouter(prefix="/auth", tags=["auth"])
 
@@ -78,6 +78,6 @@ def list_tokens(user: CurrentUser, db: DbDep, page: PageDep) -> Page[TokenPublic
 
 
 @router.delete("/tokens/{token_id}", response_model=TokenPublic)
-def revoke_token(token_id: int, user: CurrentUser, db: DbDep) -> TokenPublic:
+def revoke_token(token_id: SafeInt, user: CurrentUser, db: DbDep) -> TokenPublic:
     with db.write() as w:
         return TokenPublic.of(svc.revoke_token(w, user, token_id))

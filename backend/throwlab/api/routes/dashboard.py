@@ -23,7 +23,7 @@ from throwlab.services import dashboard as svc
 from throwlab.services import flags as flags_svc
 
 from ..deps import DbDep, ScopeDep
-from ..schemas import FlagPublic, ThrowPublic
+from ..schemas import FlagPublic, SafeInt, ThrowPublic
 
 router = APIRouter(prefix="/dashboard", tags=["dashboard"])
 assets = APIRouter(include_in_schema=False)
@@ -38,7 +38,7 @@ def roster(scope: ScopeDep, db: DbDep) -> list[dict]:
 
 
 @router.get("/sessions/{session_id}/throws")
-def session_throws(session_id: int, scope: ScopeDep, db: DbDep) -> list[dict]:
+def session_throws(session_id: SafeInt, scope: ScopeDep, db: DbDep) -> list[dict]:
     """A session's throws in order: metrics, quality, open flag, and each rotation's timing lobe."""
     with db.read() as r:
         return svc.session_throws(r, scope, session_id)
@@ -52,7 +52,7 @@ def flag_queue(scope: ScopeDep, db: DbDep) -> list[dict]:
 
 
 @router.get("/throws/{throw_id}")
-def throw_page(throw_id: int, scope: ScopeDep, db: DbDep) -> Response:
+def throw_page(throw_id: SafeInt, scope: ScopeDep, db: DbDep) -> Response:
     """The throw page's data: metrics, flags, the full result (output contract) and the 3-D viewer's URL."""
     from throwlab.viewer.scene import plan_throw_scene, viewer_query
 
@@ -90,7 +90,7 @@ def _scene(result: bytes) -> bytes:
 
 
 @router.get("/throws/{throw_id}/scene.viser")
-async def throw_scene(throw_id: int, scope: ScopeDep, db: DbDep) -> Response:
+async def throw_scene(throw_id: SafeInt, scope: ScopeDep, db: DbDep) -> Response:
     """The throw's 3-D replay as a viser recording (built once per result, then cached)."""
     with db.read() as r:
         _, result, _ = svc.throw_detail(r, scope, throw_id)

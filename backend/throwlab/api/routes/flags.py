@@ -9,14 +9,14 @@ from fastapi import APIRouter, status
 from throwlab.services import flags as svc
 
 from ..deps import DbDep, PageDep, ScopeDep
-from ..schemas import FlagCreate, FlagPublic, FlagUpdate, Page
+from ..schemas import FlagCreate, FlagPublic, FlagUpdate, Page, SafeInt
 
 router = APIRouter(prefix="/flags", tags=["flags"])
 
 
 @router.get("", response_model=Page[FlagPublic])
-def list_flags(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: int | None = None,
-               throw_id: int | None = None, session_id: int | None = None,
+def list_flags(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: SafeInt | None = None,
+               throw_id: SafeInt | None = None, session_id: SafeInt | None = None,
                source: Literal["rule", "manual"] | None = None, resolved: bool | None = None) -> Page[FlagPublic]:
     """Newest first."""
     with db.read() as r:
@@ -33,13 +33,13 @@ def create_flag(body: FlagCreate, scope: ScopeDep, db: DbDep) -> FlagPublic:
 
 
 @router.get("/{flag_id}", response_model=FlagPublic)
-def get_flag(flag_id: int, scope: ScopeDep, db: DbDep) -> FlagPublic:
+def get_flag(flag_id: SafeInt, scope: ScopeDep, db: DbDep) -> FlagPublic:
     with db.read() as r:
         return FlagPublic.of(svc.get_flag(r, scope, flag_id))
 
 
 @router.patch("/{flag_id}", response_model=FlagPublic)
-def update_flag(flag_id: int, body: FlagUpdate, scope: ScopeDep, db: DbDep) -> FlagPublic:
+def update_flag(flag_id: SafeInt, body: FlagUpdate, scope: ScopeDep, db: DbDep) -> FlagPublic:
     """Resolve (or reopen) a flag, with an optional note (staff, coaches, admins)."""
     with db.write() as w:
         return FlagPublic.of(svc.resolve_flag(w, scope, flag_id, body.resolved, body.note))

@@ -9,7 +9,7 @@ from fastapi import APIRouter
 from throwlab.services import jobs as svc
 
 from ..deps import DbDep, PageDep, QueueDep, RunnerDep, ScopeDep
-from ..schemas import JobPublic, Page
+from ..schemas import JobPublic, Page, SafeInt
 
 router = APIRouter(prefix="/jobs", tags=["jobs"])
 
@@ -17,7 +17,7 @@ router = APIRouter(prefix="/jobs", tags=["jobs"])
 @router.get("", response_model=Page[JobPublic])
 def list_jobs(scope: ScopeDep, db: DbDep, page: PageDep,
               status: Literal["queued", "running", "done", "failed"] | None = None,
-              session_id: int | None = None) -> Page[JobPublic]:
+              session_id: SafeInt | None = None) -> Page[JobPublic]:
     """Newest first."""
     with db.read() as r:
         rows, total = svc.list_jobs(r, scope, page.limit, page.offset, status, session_id)
@@ -25,13 +25,13 @@ def list_jobs(scope: ScopeDep, db: DbDep, page: PageDep,
 
 
 @router.get("/{job_id}", response_model=JobPublic)
-def get_job(job_id: int, scope: ScopeDep, db: DbDep) -> JobPublic:
+def get_job(job_id: SafeInt, scope: ScopeDep, db: DbDep) -> JobPublic:
     with db.read() as r:
         return JobPublic.of(svc.get_job(r, scope, job_id))
 
 
 @router.post("/{job_id}/retry", response_model=JobPublic, status_code=202)
-def retry_job(job_id: int, scope: ScopeDep, db: DbDep, queue: QueueDep, runner: RunnerDep) -> JobPublic:
+def retry_job(job_id: SafeInt, scope: ScopeDep, db: DbDep, queue: QueueDep, runner: RunnerDep) -> JobPublic:
     """Queue a failed job again."""
     job = svc.retry_job(db, queue, scope, job_id)
     runner.wake()

@@ -18,7 +18,17 @@ from throwlab.services.errors import Invalid, ServiceError
 from throwlab.services.scope import Scope, User
 
 from ..deps import DbDep, ScopeDep, SettingsDep, websocket_user
-from ..schemas import JobPublic, LiveCreate, LiveEnded, LiveList, LiveSession, SerialPort, SerialStart, SessionPublic
+from ..schemas import (
+    JobPublic,
+    LiveCreate,
+    LiveEnded,
+    LiveList,
+    LiveSession,
+    SafeInt,
+    SerialPort,
+    SerialStart,
+    SessionPublic,
+)
 
 log = logging.getLogger("throwlab.live")
 
@@ -98,7 +108,7 @@ def serial_ports(scope: ScopeDep) -> list[SerialPort]:
 
 
 @router.get("/{session_id}", response_model=LiveSession)
-def get_live(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> LiveSession:
+def get_live(session_id: SafeInt, request: Request, scope: ScopeDep, db: DbDep) -> LiveSession:
     """A live session: state, source, device, the online analysis, throws stored, stream stats. 404 when not
     yours to see or not recorded live."""
     with db.read() as r:
@@ -107,7 +117,7 @@ def get_live(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> L
 
 
 @router.post("/{session_id}/end", response_model=LiveEnded, status_code=status.HTTP_202_ACCEPTED)
-async def end_live(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> LiveEnded:
+async def end_live(session_id: SafeInt, request: Request, scope: ScopeDep, db: DbDep) -> LiveEnded:
     """Stop the source, keep the raw stream as the session's file `live_stream.txt` and queue the same
     analysis an upload gets; its results replace the live throws (poll the job). 410 once ended."""
     await asyncio.to_thread(_read, db, svc.require_end, scope, session_id)
@@ -116,7 +126,7 @@ async def end_live(session_id: int, request: Request, scope: ScopeDep, db: DbDep
 
 
 @router.post("/{session_id}/serial", response_model=LiveSession)
-async def start_serial(session_id: int, body: SerialStart, request: Request, scope: ScopeDep,
+async def start_serial(session_id: SafeInt, body: SerialStart, request: Request, scope: ScopeDep,
                        db: DbDep, settings: SettingsDep) -> LiveSession:
     """Stream from a serial port of the server's machine (admins, coaches, staff); it reconnects by itself
     after an unplug, and a restarted server opens it again until it is stopped. 409 if a source is attached.
@@ -129,7 +139,7 @@ async def start_serial(session_id: int, body: SerialStart, request: Request, sco
 
 
 @router.delete("/{session_id}/serial", response_model=LiveSession)
-async def stop_serial(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> LiveSession:
+async def stop_serial(session_id: SafeInt, request: Request, scope: ScopeDep, db: DbDep) -> LiveSession:
     """Stop the server-side serial source (the session stays live: idle; a restarted server leaves it
     stopped)."""
     await asyncio.to_thread(_read, db, svc.require_serial, scope, session_id)
@@ -141,7 +151,7 @@ async def stop_serial(session_id: int, request: Request, scope: ScopeDep, db: Db
 
 @router.get("/{session_id}/events", response_class=StreamingResponse,
             responses={200: {"content": {"text/event-stream": {}}}})
-async def live_events(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> StreamingResponse:
+async def live_events(session_id: SafeInt, request: Request, scope: ScopeDep, db: DbDep) -> StreamingResponse:
     """Server-sent events: `status` (a LiveSession, on change, at most 2 per second; one at once), `throw`
     (ThrowPublic), `pose` (`{"t_s", "shoulder", "elbow", "wrist"}` m, global frame, at most 30 per second
     while the arm moves), `ended` (`{"job_id"}`, then the stream ends). A comment every 15 s keeps proxies
@@ -212,7 +222,7 @@ async def _refuse(ws: WebSocket, exc: ServiceError) -> None:
 
 
 @router.websocket("/{session_id}")
-async def live_websocket(ws: WebSocket, session_id: int) -> None:
+async def live_websocket(ws: WebSocket, session_id: SafeInt) -> None:
     await ws.accept()
     hub = ws.app.state.live
     db = ws.app.state.db

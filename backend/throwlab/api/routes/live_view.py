@@ -21,6 +21,7 @@ from throwlab.services.scope import Scope
 from throwlab.viewer import live_view as lv
 
 from ..deps import DbDep, ScopeDep, websocket_user
+from ..schemas import SafeInt
 
 router = APIRouter(prefix="/live", tags=["live"])
 
@@ -44,7 +45,7 @@ def _ws_path(session_id: int) -> str:
 
 
 @router.get("/{session_id}/view")
-def live_view_link(session_id: int, request: Request, scope: ScopeDep, db: DbDep) -> LiveViewLink:
+def live_view_link(session_id: SafeInt, request: Request, scope: ScopeDep, db: DbDep) -> LiveViewLink:
     """Where the live 3-D view of a live session is (404 outside your scope or not live, 410 once ended)."""
     lv.check_viewable(db, scope, session_id)
     ws_scheme = "wss" if request.url.scheme == "https" else "ws"
@@ -54,7 +55,7 @@ def live_view_link(session_id: int, request: Request, scope: ScopeDep, db: DbDep
 
 
 @router.websocket("/{session_id}/viser")
-async def live_view_socket(websocket: WebSocket, session_id: int) -> None:
+async def live_view_socket(websocket: WebSocket, session_id: SafeInt) -> None:
     """The live 3-D view's websocket: frames relayed to and from the session's viser server."""
     app = websocket.app
     manager = views(app)

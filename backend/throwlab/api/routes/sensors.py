@@ -9,13 +9,13 @@ from fastapi import APIRouter, Body, status
 from throwlab.services import sensors as svc
 
 from ..deps import DbDep, PageDep, ScopeDep
-from ..schemas import CalibrationPublic, Page, SensorCreate, SensorPublic, SetupCreate, SetupPublic
+from ..schemas import CalibrationPublic, Page, SafeInt, SensorCreate, SensorPublic, SetupCreate, SetupPublic
 
 router = APIRouter(tags=["sensors"])
 
 
 @router.get("/sensors", response_model=Page[SensorPublic])
-def list_sensors(scope: ScopeDep, db: DbDep, page: PageDep, team_id: int | None = None) -> Page[SensorPublic]:
+def list_sensors(scope: ScopeDep, db: DbDep, page: PageDep, team_id: SafeInt | None = None) -> Page[SensorPublic]:
     with db.read() as r:
         rows, total = svc.list_sensors(r, scope, page.limit, page.offset, team_id)
     return Page(items=[SensorPublic.of(s) for s in rows], total=total, limit=page.limit, offset=page.offset)
@@ -28,14 +28,14 @@ def create_sensor(body: SensorCreate, scope: ScopeDep, db: DbDep) -> SensorPubli
 
 
 @router.get("/sensors/{sensor_id}", response_model=SensorPublic)
-def get_sensor(sensor_id: int, scope: ScopeDep, db: DbDep) -> SensorPublic:
+def get_sensor(sensor_id: SafeInt, scope: ScopeDep, db: DbDep) -> SensorPublic:
     with db.read() as r:
         return SensorPublic.of(svc.get_sensor(r, scope, sensor_id))
 
 
 @router.post("/sensors/{sensor_id}/calibrations", response_model=CalibrationPublic,
              status_code=status.HTTP_201_CREATED)
-def add_calibration(sensor_id: int, scope: ScopeDep, db: DbDep,
+def add_calibration(sensor_id: SafeInt, scope: ScopeDep, db: DbDep,
                     calibration: dict = Body(description="one IMU's calibration (the format `throwlab calibrate` "
                                                          "writes): gyroscope / accelerometer / magnetometer")
                     ) -> CalibrationPublic:
@@ -45,7 +45,7 @@ def add_calibration(sensor_id: int, scope: ScopeDep, db: DbDep,
 
 
 @router.get("/sensors/{sensor_id}/calibrations", response_model=Page[CalibrationPublic])
-def list_calibrations(sensor_id: int, scope: ScopeDep, db: DbDep, page: PageDep) -> Page[CalibrationPublic]:
+def list_calibrations(sensor_id: SafeInt, scope: ScopeDep, db: DbDep, page: PageDep) -> Page[CalibrationPublic]:
     """Newest first."""
     with db.read() as r:
         rows, total = svc.list_calibrations(r, scope, sensor_id, page.limit, page.offset)
@@ -53,7 +53,7 @@ def list_calibrations(sensor_id: int, scope: ScopeDep, db: DbDep, page: PageDep)
 
 
 @router.get("/setups", response_model=Page[SetupPublic])
-def list_setups(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: int | None = None,
+def list_setups(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: SafeInt | None = None,
                 date: date | None = None) -> Page[SetupPublic]:
     with db.read() as r:
         rows, total = svc.list_setups(r, scope, page.limit, page.offset, athlete_id, date)
@@ -69,6 +69,6 @@ def create_setup(body: SetupCreate, scope: ScopeDep, db: DbDep) -> SetupPublic:
 
 
 @router.get("/setups/{setup_id}", response_model=SetupPublic)
-def get_setup(setup_id: int, scope: ScopeDep, db: DbDep) -> SetupPublic:
+def get_setup(setup_id: SafeInt, scope: ScopeDep, db: DbDep) -> SetupPublic:
     with db.read() as r:
         return SetupPublic.of(svc.get_setup(r, scope, setup_id))

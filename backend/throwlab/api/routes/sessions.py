@@ -11,8 +11,17 @@ from fastapi import APIRouter, File, Form, Response, UploadFile, status
 
 from throwlab.services import sessions as svc
 
-from ..deps import DbDep, PageDep, QueueDep, RawDep, RunnerDep, ScopeDep
-from ..schemas import JobPublic, Page, SessionDetail, SessionFilePublic, SessionPublic, SessionStatus, UploadResult
+from ..deps import DbDep, PageDep, QueueDep, RawDep, RunnerDep, ScopeDep, SettingsDep
+from ..schemas import (
+    JobPublic,
+    Page,
+    SafeInt,
+    SessionDetail,
+    SessionFilePublic,
+    SessionPublic,
+    SessionStatus,
+    UploadResult,
+)
 
 router = APIRouter(prefix="/sessions", tags=["sessions"])
 
@@ -23,13 +32,14 @@ router = APIRouter(prefix="/sessions", tags=["sessions"])
     415: {"description": "wrong file type"},
     422: {"description": "the reader's message: `detail`, and `file`, `line`, `field` where known"}})
 async def upload_session(
-        scope: ScopeDep, db: DbDep, runner: RunnerDep,
+        scope: ScopeDep, db: DbDep, runner: RunnerDep, settings: SettingsDep,
         bundle: Annotated[UploadFile | None, File(description="a session bundle .zip")] = None,
         files: Annotated[list[UploadFile] | None, File(description="or the bundle's files: upper_arm.csv, "
                                                                    "forearm.csv, optionally session.json, …")] = None,
-        athlete_id: Annotated[int | None, Form(description="whose session (a player: defaults to themselves)")] = None,
+        athlete_id: Annotated[SafeInt | None, Form(description="whose session (a player: defaults to "
+                                                             "themselves)")] = None,
         recorded_at: Annotated[datetime | None, Form(description="when it was recorded (default: now)")] = None,
-        setup_id: Annotated[int | None, Form(description="a sensor setup of that day (recorded_at's own calendar "
+        setup_id: Annotated[SafeInt | None, Form(description="a sensor setup of that day (recorded_at's own calendar "
                                                          "day, its UTC offset kept; today in UTC without it)")] = None,
         notes: Annotated[str, Form()] = "") -> UploadResult:
     """Upload a session; answers at once (202) with the session and its analysis job (poll ``/jobs/{id}``).
@@ -39,12 +49,13 @@ async def upload_session(
     parts = [svc.UploadedFile(f.filename or "", await f.read()) for f in (files or [])]
     one = svc.UploadedFile(bundle.filename or "bundle.zip", await bundle.read()) if bundle is not None else None
     session, job = await svc.upload_session(db, runner, scope, athlete_id=athlete_id, recorded_at=recorded_at,
-                                            setup_id=setup_id, notes=notes, bundle=one, files=parts)
+                                            setup_id=setup_id, notes=notes, bundle=one, files=parts,
+                                            limits=settings.bundle_limits)
     return UploadResult(session=SessionPublic.of(session), job=JobPublic.of(job))
 
 
 @router.get("", response_model=Page[SessionPublic])
-def list_sessions(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: int | None = None,
+def list_sessions(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: SafeInt | None = None,
                   status: SessionStatus | None = None, date_from: date | None = None,
                   date_to: date | None = None) -> Page[SessionPublic]:
     """Newest first."""
@@ -54,7 +65,7 @@ def list_sessions(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: int | N
 
 
 @router.get("/{session_id}", response_model=SessionDetail)
-def get_session(session_id: int, scope: ScopeDep, db: DbDep) -> SessionDetail:
+def get_session(session_id: SafeInt, scope: ScopeDep, db: DbDep) -> SessionDetail:
     with db.read() as r:
         row = svc.get_session(r, scope, session_id)
         files = svc.session_files(r, scope, session_id)
@@ -65,7 +76,7 @@ def get_session(session_id: int, scope: ScopeDep, db: DbDep) -> SessionDetail:
 
 @router.get("/{session_id}/files/{name:path}", response_class=Response,
             responses={200: {"content": {"application/octet-stream": {}}}})
-def get_session_file(session_id: int, name: str, scope: ScopeDep, db: DbDep, raw: RawDep) -> Response:
+def get_session_file(session_id: SafeInt, name: str, scope: ScopeDep, db: DbDep, raw: RawDep) -> Response:
     """One raw file of the session, byte for byte as uploaded."""
     with db.read() as r:
         data = svc.session_file(r, raw, scope, session_id, name)
@@ -76,7 +87,7 @@ def get_session_file(session_id: int, name: str, scope: ScopeDep, db: DbDep, raw
 
 
 @router.post("/{session_id}/reanalyze", response_model=JobPublic, status_code=status.HTTP_202_ACCEPTED)
-def reanalyze(session_id: int, scope: ScopeDep, db: DbDep, queue: QueueDep, runner: RunnerDep) -> JobPublic:
+def reanalyze(session_id: SafeInt, scope: ScopeDep, db: DbDep, queue: QueueDep, runner: RunnerDep) -> JobPublic:
     """Analyse again from the kept raw files (e.g. after an algorithm update); the new results replace the
     old ones atomically when the job finishes (admins and coaches)."""
     with db.write() as w:

@@ -11,7 +11,7 @@ from throwlab.services import flags as flags_svc
 from throwlab.services import throws as svc
 
 from ..deps import DbDep, ScopeDep
-from ..schemas import FlagPublic, Page, ThrowDetail, ThrowPublic, ThrowQuery
+from ..schemas import FlagPublic, Page, SafeInt, ThrowDetail, ThrowPublic, ThrowQuery
 
 router = APIRouter(prefix="/throws", tags=["throws"])
 
@@ -30,7 +30,7 @@ def list_throws(q: Annotated[ThrowQuery, Query()], scope: ScopeDep, db: DbDep) -
 
 
 @router.get("/{throw_id}", response_model=ThrowDetail)
-def get_throw(throw_id: int, scope: ScopeDep, db: DbDep) -> Response:
+def get_throw(throw_id: SafeInt, scope: ScopeDep, db: DbDep) -> Response:
     """The throw's metrics, its flags, and ``result``: the whole throw in the output contract (time series,
     timing, trajectory, kinetics, quality), exactly as the analysis wrote it."""
     with db.read() as r:

@@ -7,7 +7,7 @@ from fastapi import APIRouter, Request, status
 from throwlab.services import users as svc
 
 from ..deps import CurrentUser, DbDep, PageDep, ScopeDep
-from ..schemas import Page, PasswordChange, Role, UserCreate, UserPublic, UserUpdate
+from ..schemas import Page, PasswordChange, Role, SafeInt, UserCreate, UserPublic, UserUpdate
 
 router = APIRouter(prefix="/users", tags=["users"])
 
@@ -45,13 +45,13 @@ def change_password(body: PasswordChange, request: Request, scope: ScopeDep, db:
 
 
 @router.get("/{user_id}", response_model=UserPublic)
-def get_user(user_id: int, scope: ScopeDep, db: DbDep) -> UserPublic:
+def get_user(user_id: SafeInt, scope: ScopeDep, db: DbDep) -> UserPublic:
     with db.read() as r:
         return _pub(svc.get_user(r, scope, user_id))
 
 
 @router.patch("/{user_id}", response_model=UserPublic)
-def update_user(user_id: int, body: UserUpdate, scope: ScopeDep, db: DbDep) -> UserPublic:
+def update_user(user_id: SafeInt, body: UserUpdate, scope: ScopeDep, db: DbDep) -> UserPublic:
     """Change name, role, active, or set a new password (admin only)."""
     with db.write() as w:
         return _pub(svc.update_user(w, scope, user_id, name=body.name, role=body.role, active=body.active,
