@@ -4,7 +4,9 @@ For each fault (clean — also with 15 mg accelerometer bias and consumer-grade 
 clipping, strap slip), over several seeds: the worst rotation-rate nRMSE and peak error, chain-timing error
 (onset and peak), elbow-varus and shoulder-IR torque peak errors, wrist path RMSE, and the verdicts the
 throws got (ok / warn / bad; "WRONG but ok" counts throws outside evaluation.OK_TOLERANCE that were "ok",
-which must be 0). The reference column "no mag" is the same session analysed without the
+which must be 0). Outputs a throw's quality marks "unreliable" (computed through an unrecoverable fault) are
+left out of the error columns and counted in the verdicts instead: the columns are what is published as
+measured. The reference column "no mag" is the same session analysed without the
 magnetometer (what a disturbed session should come close to).
 
     python bench/faults.py [--seeds 4] [--throws 5] [--fs 1000] [--only NAME]
@@ -69,13 +71,21 @@ def run(name: str, kw: dict, seeds: int, throws: int, fs: float, settings: Analy
             s = score_throw(est, tr)
             if est["quality"]["verdict"] == "ok" and not within_ok_tolerance(s):
                 verdicts["WRONG but ok"] += 1
-            rows["nrmse"].append(max(s.nrmse[k] for k in ROTATIONS))
-            rows["peak"].append(_worst(s.peak_error[k] for k in ROTATIONS))
-            rows["onset"].append(_worst(s.timing_error_s[k]["start"] for k in TIMINGS))
-            rows["peak_t"].append(_worst(s.timing_error_s[k]["peak"] for k in TIMINGS))
-            rows["varus"].append(s.load_peak_error["elbow_varus_torque_nm"])
-            rows["ir"].append(s.load_peak_error["shoulder_internal_rotation_torque_nm"])
-            rows["wrist"].append(s.path_rmse_m["wrist"])
+            # what is published as measured: outputs the quality marks unreliable are counted apart
+            bad_out = set(est["quality"].get("unreliable", ()))
+            if bad_out:
+                verdicts["unreliable: " + ", ".join(sorted(bad_out))] += 1
+            rot = [k for k, tk in zip(ROTATIONS, TIMINGS) if tk not in bad_out]
+            tim = [k for k in TIMINGS if k not in bad_out]
+            rows["nrmse"].append(max((s.nrmse[k] for k in rot), default=float("nan")))
+            rows["peak"].append(_worst(s.peak_error[k] for k in rot))
+            rows["onset"].append(_worst(s.timing_error_s[k]["start"] for k in tim))
+            rows["peak_t"].append(_worst(s.timing_error_s[k]["peak"] for k in tim))
+            if "loads" not in bad_out:
+                rows["varus"].append(s.load_peak_error["elbow_varus_torque_nm"])
+                rows["ir"].append(s.load_peak_error["shoulder_internal_rotation_torque_nm"])
+            if "paths" not in bad_out:
+                rows["wrist"].append(s.path_rmse_m["wrist"])
     return dict(found=f"{found}/{total}", verdicts=dict(verdicts), **{k: _worst(v) for k, v in rows.items()})
 
 
