@@ -19,6 +19,7 @@ export const ENDPOINTS = {
   roster: (api) => api.get(`${V1}/dashboard/roster`),
   athletesList: (api) => all(api, "/athletes"),
   athlete: (api, id) => api.get(`${V1}/athletes/${id}`),
+  updateAthlete: (api, id, changes) => api.patch(`${V1}/athletes/${id}`, changes),
   athleteSessions: (api, id) => all(api, "/sessions", { athlete_id: id }),
   athleteThrows: (api, id) => all(api, "/throws", { athlete_id: id, sort: "recorded_at" }),
   session: (api, id) => api.get(`${V1}/sessions/${id}`),

@@ -32,9 +32,16 @@ export const statusPill = (s) => {
 // The badge of a session that is being recorded right now.
 export const liveBadge = (text = "live") => `<span class="pill live" title="recording now"><i></i>${esc(text)}</span>`;
 
+// What "upper-arm internal rotation velocity" measures (seed §4.2.1; docs/output_contract.md): shown as help
+// wherever the dashboard shows it.
+export const IR_HELP = "Upper-arm internal rotation velocity is the humerus' spin about its own long axis in space, "
+  + "as the upper-arm gyroscope measures it: the trunk's rotation is included, not subtracted. It is not the "
+  + "rotation in the shoulder joint alone; a third sensor on the trunk would be needed to separate the two "
+  + "(seed §4.2.1).";
+
 // A session's throw table (the session page and the live page show the same columns).
 export const THROW_HEAD = `<tr><th>#</th><th>Time s</th><th class="num">Varus N·m</th><th class="num">Shoulder IR N·m</th>
-  <th class="num">IR °/s</th><th class="num">Ext °/s</th><th class="num">Pron °/s</th><th>Chain</th><th>Quality</th><th></th></tr>`;
+  <th class="num" title="${esc(IR_HELP)}">IR °/s</th><th class="num">Ext °/s</th><th class="num">Pron °/s</th><th>Chain</th><th>Quality</th><th></th></tr>`;
 export const THROW_COLUMNS = 10;
 export const throwRow = (t) => `<tr class="link" data-id="${t.id}">
   <td><a href="#/throws/${t.id}">${t.index + 1}</a></td><td>${num(t.start_s, 1)}</td>

@@ -14,7 +14,9 @@ import time
 EPILOG_ANALYZE = """\
 A bundle is a folder or a .zip with upper_arm.csv and forearm.csv (x-io sensor CSV: Time (s), Gyroscope
 X/Y/Z (deg/s), Accelerometer X/Y/Z (g), optionally Magnetometer X/Y/Z (uT)) sharing one clock, and an
-optional session.json with the athlete's body mass, handedness and segment parameters.
+optional session.json with the athlete's body mass, height, sex, handedness and segment parameters (what
+is not given is estimated from a published body table: de Leva 1996 unless "body_table" says otherwise) and
+the ball held until release (a baseball, 0.145 kg, unless "ball" or "ball_mass_kg" says otherwise).
 
 The recording must start with the alignment trial: at least 3 s standing still in the neutral posture
 (arm hanging, elbow straight, palm forward, facing the target), 5 shoulder flexion/extension repetitions
@@ -87,6 +89,21 @@ def _check_finite(res) -> None:
                 raise NonFiniteResult(f"throws[{i}].{key}")
 
 
+def _body_line(athlete, ball_mass_kg: float) -> str:
+    """One line on the body model and the ball the loads were computed with."""
+    from .formats.bundle import ball_name
+
+    m = athlete.body_model
+    ball = ball_name(ball_mass_kg)
+    ball_text = "no ball" if ball == "none" else f"{'a ' + ball if ball != 'other' else 'a ball'} of " \
+                                                f"{ball_mass_kg:g} kg held until release"
+    if m is None:
+        return f"body: segment parameters as given; {ball_text}"
+    n_est = sum(1 for _, src in m.sources if src == "estimated")
+    return (f"body: {m.table} (sex {m.sex}, height {m.height_m:.3f} m {m.height_source}; {n_est} of "
+            f"{len(m.sources)} segment values estimated); {ball_text}")
+
+
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .formats.bundle import load_bundle
     from .formats.errors import InputError
@@ -126,10 +143,11 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     progress.done()
     try:  # strict JSON and a table of numbers: a NaN is an error, not a result
         if args.json:
-            write_json_atomic(args.json, session_to_dict(result))
+            write_json_atomic(args.json, session_to_dict(result, bundle.athlete, ball))
         _check_finite(result)
     except NonFiniteResult as e:
         return _fail(f"{args.bundle}: {e}")
+    print(_body_line(bundle.athlete, ball))
     print(_summary(result))
     if args.json:
         print(f"results written to {args.json}")
@@ -152,7 +170,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
                                               handedness="left" if args.left else "right",
                                               with_mag=not args.no_mag, ball_mass_kg=args.ball_mass,
                                               drop_bursts=args.drop_bursts,
-                                              independent_drops=args.independent_drops))
+                                              independent_drops=args.independent_drops,
+                                              sensor_placement=args.placement))
     extra = {"truth.json": json.dumps(sim.truth, separators=(",", ":"))}
     # each sensor's own file: with --independent-drops the two differ in rows (the reader puts them on one clock)
     files = dict(sim.files) if sim.files is not None else {"upper_arm": sim.recording.upper_arm,
@@ -205,7 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     a.add_argument("--seed-k-factor", action="store_true",
                    help="scale the upper-arm long-axis rate by the seed's eq. 43 factor (default: rigid body)")
     a.add_argument("--ball-mass", type=float, default=None, metavar="KG",
-                   help="mass of the ball held until release (default: session.json's ball_mass_kg, else none)")
+                   help="mass of the ball held until release, 0 for none (default: session.json's \"ball\" or "
+                   "ball_mass_kg, else a baseball, 0.145)")
     a.add_argument("--seed-simplified-dynamics", action="store_true",
                    help="the seed's joint torques (eqs 66/68, joint acceleration ignored) instead of Newton–Euler")
     a.add_argument("--min-throw-peak", type=float, default=400.0, metavar="DPS",
@@ -221,11 +241,15 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--left", action="store_true", help="a left-handed thrower")
     s.add_argument("--no-mag", action="store_true", help="sensors without magnetometer")
     s.add_argument("--ball-mass", type=float, default=0.0, metavar="KG",
-                   help="the thrower holds a ball of this mass until release (a baseball: 0.145; default none)")
+                   help="the simulated thrower holds a ball of this mass until release (a baseball: 0.145; default "
+                   "none); written into session.json, so that the analysis uses the same ball")
     s.add_argument("--drop-bursts", type=int, default=0, metavar="N",
                    help="lose N short bursts of samples, as a radio link does (default 0)")
     s.add_argument("--independent-drops", action="store_true",
                    help="each sensor loses its own bursts (two radios): the two files differ in rows")
+    s.add_argument("--placement", choices=("skin", "wrist", "random"), default="skin",
+                   help="where the sensors sit: fixed skin points (default), the forearm's at the wrist, or "
+                   "anywhere around and along each segment")
     s.add_argument("--uncalibrated", action="store_true",
                    help="write raw, uncalibrated sensor values (scale, offset, soft-iron errors) with the true "
                    "calibration.json beside them")

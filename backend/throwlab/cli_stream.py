@@ -600,9 +600,12 @@ class Streamer:
         return None
 
     async def _open_copy(self, client, live: dict) -> "LocalCopy":
+        from .formats.bundle import DEFAULT_BALL_MASS_KG
+
         session = live["session"]
         athlete = await self._http(client, "GET", f"/athletes/{session['athlete_id']}")
-        doc = {"athlete": athlete["body"], "ball_mass_kg": float(live.get("ball_mass_kg") or 0.0)}
+        ball = live.get("ball_mass_kg")  # what the server analyses with (a server that does not say: its default)
+        doc = {"athlete": athlete["body"], "ball_mass_kg": DEFAULT_BALL_MASS_KG if ball is None else float(ball)}
         calibration = {}  # what the server applies: the newest calibration of each of the setup's sensors
         if session.get("setup_id") is not None:
             try:
@@ -1116,7 +1119,8 @@ def add_stream_parser(subparsers) -> None:
     s.add_argument("--setup", type=int, default=None, metavar="ID",
                    help="the sensor setup (its alignment is reused when the session has no alignment trial)")
     s.add_argument("--ball-mass", type=float, default=None, metavar="KG",
-                   help="mass of the ball held until release (a baseball: 0.145; default none)")
+                   help="mass of the ball held until release, 0 for none (default: the server's, a baseball, "
+                   "0.145)")
     s.add_argument("--resume", type=int, default=None, metavar="SESSION_ID",
                    help="continue a live session (after --no-end, a crash, or from another machine)")
     s.add_argument("--save", default=None, metavar="DIR",

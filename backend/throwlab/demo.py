@@ -36,8 +36,10 @@ USERS = (
     ("player4@demo", "Drew Southpaw", "player"),
 )
 LEFT_HANDED = {"player4@demo"}
+#: The demo's players throw a baseball (held until release, in the simulation and in the analysis).
+DEMO_BALL_KG = 0.145
 #: Rules of the demo team: an absolute limit the hardest simulated throws exceed, and a baseline rule.
-DEMO_RULES = {"varus_limit_nm": 60.0, "varus_baseline_pct": 30.0, "baseline_min_throws": 8, "baseline_window": 30}
+DEMO_RULES = {"varus_limit_nm": 72.0, "varus_baseline_pct": 30.0, "baseline_min_throws": 8, "baseline_window": 30}
 IDENTITY_CALIBRATION = {"gyroscope": {"offset_dps": [0.0, 0.0, 0.0],
                                       "matrix": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]]}}
 
@@ -84,9 +86,10 @@ def _simulate_and_analyse(task: tuple[int, int, str, str]):
     from throwlab.motion.simulate import SimulationSettings, simulate_session
     from throwlab.store.raw import RawStoreConfig
 
-    sim = simulate_session(SimulationSettings(fs_hz=FS_HZ, n_throws=n_throws, seed=seed, handedness=handedness))
+    sim = simulate_session(SimulationSettings(fs_hz=FS_HZ, n_throws=n_throws, seed=seed, handedness=handedness,
+                                              ball_mass_kg=DEMO_BALL_KG))
     with tempfile.TemporaryDirectory() as tmp:
-        write_bundle(tmp, sim.recording, sim.athlete)
+        write_bundle(tmp, sim.recording, sim.athlete, ball_mass_kg=DEMO_BALL_KG)
         files = {p.name: p.read_bytes() for p in Path(tmp).iterdir()}
     raw = RawStoreConfig("local", raw_root)
     check = worker.check_upload(None, files, f"demo-{seed}", raw_config=raw)

@@ -4,7 +4,7 @@
 import { api } from "../api.js";
 import { COLORS, plot } from "../charts.js";
 import { ENDPOINTS } from "../endpoints.js";
-import { dateTime, esc, num, verdictPill } from "../format.js";
+import { IR_HELP, dateTime, esc, num, verdictPill } from "../format.js";
 
 const ROT = [["elbow_fx_es", "elbow_extension", "Elbow extension (+) / flexion", COLORS.ext, "EXT"],
   ["upper_arm_in_ex", "upper_arm_internal_rotation", "Upper-arm internal (+) / external rotation", COLORS.ir, "IR"],
@@ -72,7 +72,7 @@ export async function render(main, [id], ctx) {
       <div class="kpi"><div class="v">${num(p.shoulder_internal_rotation_torque_nm.value, 1)}</div><div class="l">peak shoulder IR torque N·m</div></div>
       <div class="kpi"><div class="v">${num(p.elbow_force_n.value)}</div><div class="l">peak elbow force N</div></div>
       <div class="kpi"><div class="v">${num(p.shoulder_force_n.value)}</div><div class="l">peak shoulder force N</div></div>
-      <div class="kpi"><div class="v">${num(p.upper_arm_internal_rotation_dps && p.upper_arm_internal_rotation_dps.value)}</div><div class="l">peak IR velocity °/s</div></div>
+      <div class="kpi" title="${esc(IR_HELP)}"><div class="v">${num(p.upper_arm_internal_rotation_dps && p.upper_arm_internal_rotation_dps.value)}</div><div class="l">peak IR velocity °/s (humerus in space)</div></div>
       <div class="kpi"><div class="v">${num(p.elbow_extension_dps && p.elbow_extension_dps.value)}</div><div class="l">peak elbow extension °/s</div></div>
     </div>
     <div class="card">
@@ -80,7 +80,8 @@ export async function render(main, [id], ctx) {
       <p class="small muted">Drag to turn the view; play / pause and the scrubber are under it. Blue: cocking, red: acceleration, green: follow-through.
         Spheres: where each rotation starts (large) and peaks (small). Grey arm: the pose at peak elbow varus torque and at peak shoulder force, with force (orange) and torque (purple) arrows.</p>
     </div>
-    <div class="card"><div id="c-rot" class="chart" style="height:420px"></div></div>
+    <div class="card"><div id="c-rot" class="chart" style="height:420px"></div>
+      <p class="small muted" id="ir-help">${esc(IR_HELP)}</p></div>
     <div class="card"><div id="c-load" class="chart" style="height:440px"></div></div>
     <div class="card" id="flagbox"></div>`;
   rotationChart(main.querySelector("#c-rot"), r);

@@ -143,3 +143,33 @@ def test_a_player_sees_only_their_own_data(browser, server, shots):
     assert api.get(f"/throws/{other_throw}").status_code == 404
     assert api.get(f"/dashboard/throws/{other_throw}").status_code == 404
     assert r.status_code == 200
+
+
+def test_a_coach_sees_and_sets_the_body_model_and_what_ir_velocity_measures(browser, server, shots):
+    """Issue 11: the athlete page names the body table and which values are measured or estimated, a coach sets
+    the height and sex there, and the help says that IR velocity is the humerus' spin in space."""
+    page = login(browser, server, "coach1@demo")
+    page.wait_for_selector("table tbody tr.link")
+    page.locator("table tbody tr.link").last.click()
+    page.wait_for_selector("#body-card")
+    assert "de Leva 1996" in page.inner_text("#body-card")
+    height_row = page.locator("#body-card tr", has_text="height").first
+    assert "estimated" in height_row.inner_text()             # the demo athletes' heights were never measured
+    assert "trunk" in page.inner_text("#ir-help") and "in space" in page.inner_text("#ir-help")
+    page.fill("#body-height-in", "1.87")
+    page.select_option("#body-sex", "male")
+    page.click("#body-save")
+    page.locator("#body-height", has_text="1.87").wait_for()
+    height_row = page.locator("#body-card tr", has_text="height").first
+    assert "measured" in height_row.inner_text() and "sex male" in page.inner_text("#body-card")
+    page.screenshot(path=shots / "athlete_body.png", full_page=True)
+    page.fill("#body-height-in", "4")                       # out of range: the server's message, nothing saved
+    page.click("#body-save")
+    page.wait_for_selector("#body-err .error")
+    assert "height_m" in page.inner_text("#body-err")
+    page.locator("table tbody tr.link").first.click()            # a session, then a throw: the help is there too
+    page.wait_for_selector("table tbody tr.link svg.strip")
+    assert "trunk" in page.get_attribute("th[title]", "title")
+    page.locator("table tbody tr.link").first.click()
+    page.wait_for_selector("#c-rot .main-svg")
+    assert "trunk" in page.inner_text("#ir-help")

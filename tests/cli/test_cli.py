@@ -133,7 +133,8 @@ def test_bad_options_exit_2(tmp_path, bundle):
 
 def test_an_uncalibrated_bundle_is_calibrated_by_its_calibration_json(tmp_path):
     """Raw sensors (±3 % scale, offsets, soft iron) + their calibration.json give the clean session's
-    results; the same raw files without it are flagged bad, never reported as if fine."""
+    results; the same raw files without it are flagged, never reported as if fine (a warning: the stills' field
+    estimate takes out the accelerometers' offsets, so the loads stay within ~6 %; the scale errors remain)."""
     clean, raw = tmp_path / "clean.zip", tmp_path / "raw.zip"
     for out, extra in ((clean, []), (raw, ["--uncalibrated"])):
         assert run("simulate", str(out), "--throws", "1", "--fs", "500", "--seed", "8", *extra).returncode == 0
@@ -152,4 +153,6 @@ def test_an_uncalibrated_bundle_is_calibrated_by_its_calibration_json(tmp_path):
     (folder / "calibration.json").unlink()
     out = tmp_path / "nocal.json"
     assert run("analyze", str(folder), "--json", str(out)).returncode == 0
-    assert json.loads(out.read_text())["throws"][0]["quality"]["verdict"] == "bad"
+    nocal = json.loads(out.read_text())
+    assert nocal["throws"][0]["quality"]["verdict"] in ("warn", "bad")
+    assert all(b["applied"] and np.linalg.norm(b["bias_mps2"]) > 0.2 for b in nocal["accelerometer_bias"].values())

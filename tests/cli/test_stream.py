@@ -535,7 +535,7 @@ def test_status_line_on_a_terminal_then_no_end_and_resume(live_server, coach, tm
     # a copy kept from the resume on: the server's stream from there, and the session's body and ball mass
     assert (tmp_path / "copy" / "live_stream.txt").read_bytes() == DEVICE_MARKER + part2 + DEVICE_MARKER
     doc = json.loads((tmp_path / "copy" / "session.json").read_text())
-    assert doc["ball_mass_kg"] == 0.0 and doc["athlete"] == coach.ok("GET", f"/athletes/{coach.athlete_id}")["body"]
+    assert doc["ball_mass_kg"] == 0.145 and doc["athlete"] == coach.ok("GET", f"/athletes/{coach.athlete_id}")["body"]
 
 
 def test_the_server_lost_for_good_leaves_every_byte_in_the_local_copy(tmp_path):
@@ -579,7 +579,7 @@ def test_the_server_lost_for_good_leaves_every_byte_in_the_local_copy(tmp_path):
     assert "has not stored the last" in err and f"every byte is in the local copy {copy}/" in err
     assert f"throwlab analyze {copy}" in err and "Traceback" not in err
     assert (copy / "live_stream.txt").read_bytes() == part1 + part2 + DEVICE_MARKER
-    assert json.loads((copy / "session.json").read_text()) == {"athlete": body, "ball_mass_kg": 0.0}
+    assert json.loads((copy / "session.json").read_text()) == {"athlete": body, "ball_mass_kg": 0.145}
 
 
 def test_a_failing_local_copy_loses_nothing_for_the_server(tmp_path, capsys):

@@ -22,11 +22,14 @@ from throwlab.formats import (
     write_bundle,
 )
 from throwlab.motion.anthropometry import (
+    DE_LEVA_1996,
     FOREARM_DEFAULTS,
     UPPER_ARM_DEFAULTS,
     Athlete,
+    SegmentGiven,
     SegmentParams,
-    cylinder_inertia_com,
+    build_athlete,
+    length_from_height,
     segment_params,
 )
 from throwlab.motion.recording import ArmRecording, ImuRecording
@@ -278,14 +281,22 @@ def test_defaults_follow_body_mass_and_given_values(tmp_path, h):
                                        '"forearm": {"mass_kg": 2.0}}}').athlete
     assert a.body_mass_kg == 90.0 and a.handedness == "right"
     ua, fa = a.upper_arm, a.forearm
+    # the default table: de Leva 1996, sex unspecified (the mean of its male and female rows)
+    t = DE_LEVA_1996["unspecified"].upper_arm
     assert ua.length_m == 0.32
-    assert ua.mass_kg == pytest.approx(0.026 * 90)
-    assert ua.com_from_proximal_m == pytest.approx(0.437 * 0.32)
-    np.testing.assert_allclose(ua.inertia_com_kgm2, cylinder_inertia_com(0.026 * 90, 0.32, 0.15 * 0.32))
+    assert ua.mass_kg == pytest.approx(t.mass_fraction * 90, rel=1e-12)
+    assert ua.com_from_proximal_m == pytest.approx(t.com_fraction * 0.32, rel=1e-12)
+    np.testing.assert_allclose(ua.inertia_com_kgm2,
+                               t.mass_fraction * 90 * (0.32 * np.array([t.r_transverse, t.r_sagittal, t.r_longitudinal])) ** 2)
     np.testing.assert_allclose(ua.sensor_position_m, [0, 0, -0.55 * 0.32])
-    assert fa.mass_kg == 2.0 and fa.length_m == FOREARM_DEFAULTS.length_m
-    np.testing.assert_allclose(fa.inertia_com_kgm2, cylinder_inertia_com(2.0, 0.26, 0.12 * 0.26))
-    assert_same_segment(ua, segment_params(90.0, UPPER_ARM_DEFAULTS, length_m=0.32))
+    assert fa.mass_kg == 2.0 and fa.length_m == pytest.approx(length_from_height("forearm", 1.738))
+    table_fa = build_athlete(90.0).forearm  # a measured mass scales the table's inertia
+    np.testing.assert_allclose(fa.inertia_com_kgm2, table_fa.inertia_com_kgm2 * 2.0 / table_fa.mass_kg)
+    assert_same_segment(ua, build_athlete(90.0, upper_arm=SegmentGiven(length_m=0.32)).upper_arm)
+    m = a.body_model
+    assert (m.table, m.sex, m.height_source) == ("de_leva_1996", "unspecified", "estimated")
+    assert [m.source(p) for p in ("upper_arm.length_m", "upper_arm.mass_kg", "forearm.mass_kg",
+                                  "forearm.length_m")] == ["measured", "estimated", "measured", "estimated"]
 
 
 def test_full_session_json(tmp_path, h):
@@ -369,7 +380,7 @@ def test_unknown_keys_are_warnings(tmp_path, h):
         'session.json: unknown key "athlete.forearm.lenght_m" ignored (did you mean "length_m"?)',
     )
     assert b.athlete.body_mass_kg == 70.0 and b.athlete.handedness == "right"
-    assert b.athlete.forearm.length_m == FOREARM_DEFAULTS.length_m
+    assert b.athlete.forearm.length_m == Athlete().forearm.length_m
 
 
 # ------------------------------------------------------------------------------------- athlete JSON
@@ -396,12 +407,17 @@ def test_athlete_json_round_trip(body, hand, lengths, masses, fracs, sensor):
 
 
 def test_athlete_to_json_of_defaults_is_the_spec_shape():
-    obj = athlete_to_json(Athlete())
+    obj = athlete_to_json(build_athlete())
     assert obj["body_mass_kg"] == 75.0 and obj["handedness"] == "right"
-    assert obj["upper_arm"]["length_m"] == 0.30
-    assert obj["upper_arm"]["mass_kg"] == pytest.approx(0.026 * 75)
-    assert obj["forearm"]["sensor_position_m"] == pytest.approx([0.0, 0.0, -0.7 * 0.26])
+    assert (obj["height_m"], obj["sex"], obj["body_table"]) == (1.738, "unspecified", "de_leva_1996")
+    assert obj["upper_arm"]["length_m"] == pytest.approx(1.738 * (0.2817 + 0.2751) / (1.741 + 1.735))
+    assert obj["upper_arm"]["mass_kg"] == pytest.approx((0.0271 + 0.0255) / 2 * 75)
+    lf = 1.738 * (0.2689 + 0.2643) / (1.741 + 1.735)
+    assert obj["forearm"]["sensor_position_m"] == pytest.approx([0.0, 0.0, -0.7 * lf])
+    assert len(obj["estimated"]) == 11  # nothing was given: the height and every segment value
     json.dumps(obj)  # plain JSON types only
+    obj = athlete_to_json(Athlete())  # segments set directly: no body model, nothing marked estimated
+    assert sorted(obj) == ["body_mass_kg", "forearm", "handedness", "upper_arm"]
 
 
 # ------------------------------------------------------------------------------------- write_bundle

@@ -5,13 +5,16 @@ the simulator's true arm."""
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from throwlab.live.protocol import LineParser, recording_to_lines
 from throwlab.live.session import READY, WAITING, WAITING_OR_SETUP, LiveAnalyzer, LiveSettings
-from throwlab.motion.pipeline import PriorAlignment, analyze_session
+from throwlab.motion.pipeline import AnalysisSettings, PriorAlignment, analyze_session
 from throwlab.motion.recording import ArmRecording
+from throwlab.motion.sensor_position import SensorPositionSettings
 from throwlab.motion.simulate import SimulationSettings, simulate_session
 
 PEAK_KEYS = ("elbow_varus_torque_nm", "shoulder_internal_rotation_torque_nm", "upper_arm_internal_rotation_dps",
@@ -174,3 +177,21 @@ def test_a_calibration_is_applied_to_the_stream_as_to_the_stored_bundle(tmp_path
     uncal = feed_all(LiveAnalyzer(sim.athlete), stream_of(raw), float(raw.t_s[-1]))
     assert any(abs(a.peaks["elbow_extension_dps"].value / b.peaks["elbow_extension_dps"].value - 1) > 0.01
                for (a, _), b in zip(uncal, offline.throws))  # without it the numbers differ
+
+
+def test_live_throws_measure_the_sensor_positions_as_the_offline_analysis():
+    """Sensors off the segment axes, declared on them: each live throw (its tail analysed with the trial's
+    alignment and start attitudes) measures the positions from its own accelerations, as the offline analysis
+    does from all throws — the same loads, the same verdicts."""
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=2, seed=96, sensor_placement="random"))
+    ua, fa = sim.athlete.upper_arm, sim.athlete.forearm
+    wrong = replace(sim.athlete, upper_arm=replace(ua, sensor_position_m=np.array([0.0, 0.0, -0.55 * ua.length_m])),
+                    forearm=replace(fa, sensor_position_m=np.array([0.0, 0.0, -0.7 * fa.length_m])))
+    settings = AnalysisSettings(sensor_position=SensorPositionSettings(use="estimated"))
+    offline = analyze_session(sim.recording, wrong, settings)
+    assert {p.source for p in offline.sensor_positions.values()} == {"estimated"}
+    seen = feed_all(LiveAnalyzer(wrong, LiveSettings(analysis=settings)), stream_of(sim.recording),
+                    float(sim.recording.t_s[-1]))
+    assert_same_throws(seen, offline, 250.0)
+    for th, _ in seen:
+        assert any("measured from the throws" in i for i in th.quality.info)

@@ -7,12 +7,15 @@ load peaks within 2 % and paths within 5 cm of the truth, as a forward one does 
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from throwlab.evaluation import LOADS, match_throws, score_throw
 from throwlab.formats.results_json import session_to_dict
 from throwlab.motion.alignment import align_imu
+from throwlab.motion import pipeline
 from throwlab.motion.pipeline import analyze_session
 from throwlab.motion.simulate import SimulationSettings, simulate_session
 
@@ -56,3 +59,23 @@ def test_forward_is_the_larger_excursion_and_a_tie_is_reported():
     assert a.direction_ratio == pytest.approx(40.0 / 90.0, rel=0.02)
     tie = align_imu(acc, *_trial(70.0, 65.0, backward_first=True))
     assert tie.direction_ratio > 0.9
+
+
+@pytest.mark.parametrize("handedness", ["right", "left"])
+def test_the_throws_direction_flags_a_reversed_alignment(handedness, monkeypatch):
+    """Evidence the athlete cannot reverse: before release the hand moves toward the target. An alignment
+    whose forward is backward (both sensors' X and Y flipped, as the old first-excursion rule made of a backward
+    first swing) sends every throw's hand away from the target: the session warns and no throw stays "ok";
+    the correct alignment gives no such warning (the first test above, and here without the patch)."""
+    sim = simulate_session(SimulationSettings(n_throws=2, seed=71, handedness=handedness, fs_hz=500.0))
+    res = analyze_session(sim.recording, sim.athlete)
+    assert not any("moved away from the target" in w for w in res.warnings)
+    assert all(th.quality.verdict == "ok" for th in res.throws)
+    flip = np.diag([-1.0, -1.0, 1.0])   # a half turn about the segment's long axis
+    real = pipeline.align_imu
+    monkeypatch.setattr(pipeline, "align_imu",
+                        lambda *a, **k: replace(real(*a, **k), R_seg_imu=flip @ real(*a, **k).R_seg_imu))
+    flipped = analyze_session(sim.recording, sim.athlete)
+    assert any("in 2 of 2 throws the hand moved away from the target" in w for w in flipped.warnings)
+    assert all(th.quality.verdict != "ok" and any("forward disagrees" in r for r in th.quality.reasons)
+               for th in flipped.throws)

@@ -24,8 +24,8 @@ from throwlab.motion import pipeline, simulate
 from throwlab.motion.alignment import align_imu
 from throwlab.motion.attitude import strapdown
 from throwlab.motion.handedness import mirror_arm
-from throwlab.motion.mount import (OBSERVABLE, ImuAtStills, MountCheck, MountSettings, _columns, _elbow, _jacobian,
-                                   _mounts, _Samples, _skew, mount_check, thinned_strapdown)
+from throwlab.motion.mount import (OBSERVABLE, ImuAtStills, MountCheck, MountSettings, _columns, _jacobian,
+                                   _mounts, _Samples, mount_check, thinned_strapdown)
 from throwlab.motion.recording import ArmRecording, ImuRecording
 from throwlab.motion.segmentation import session_layout
 from throwlab.motion.simulate import SimulationSettings, StrapSlip, min_jerk, simulate_session
@@ -161,7 +161,8 @@ def test_the_fits_jacobian_is_the_derivative_of_the_elbow_constraint():
     up /= np.linalg.norm(up, axis=1, keepdims=True)
     S = _Samples(R12, np.ones(50), np.arange(50.0), np.ones(50, dtype=int),
                  np.ascontiguousarray(np.swapaxes(R12, 1, 2)), np.zeros((0, 2, 3)), np.zeros((0, 2, 3, 3)),
-                 np.array([0.0, 50.0]), up, np.ones(50, dtype=int), np.zeros(0, dtype=int))
+                 np.array([0.0, 50.0]), up, np.ones(50, dtype=int), np.zeros(0, dtype=int), np.zeros((0, 2, 3)),
+                 np.zeros((0, 2, 3, 3)))
     A0 = {name: Rotation.random(random_state=7 + k).as_matrix() for k, name in enumerate(IMUS)}
     mounts = _mounts(rng.normal(0.0, 0.1, (1, 4)), A0, np.array([0.0, 0.2]))
     z, x, d_eps = _columns(S, mounts, 0, 50, 0)
@@ -181,23 +182,6 @@ def test_the_fits_jacobian_is_the_derivative_of_the_elbow_constraint():
     S2 = replace(S, R_12=turned_R12, R_21=np.ascontiguousarray(np.swapaxes(turned_R12, 1, 2)))
     np.testing.assert_allclose(_columns(S, mounts, 0, 50, 0)[0], _columns(S2, plain, 0, 50, 0)[0], atol=1e-12)
     np.testing.assert_allclose(_columns(S, mounts, 0, 50, 0)[1], _columns(S2, plain, 0, 50, 0)[1], atol=1e-12)
-
-
-def test_the_elbows_position_from_both_accelerometers_is_exact_on_exact_data():
-    """f_um + K_um o_um = R_um←fm (f_fm + K_fm o_fm), K = [α×] + [ω×]²: readings made to satisfy it for known
-    offsets (rates linear in time, so the derivative the estimate takes is exact) give the offsets back."""
-    rng = np.random.default_rng(9)
-    t = np.arange(400) * 1e-3
-    w = rng.normal(0.0, 20.0, (1, 2, 3)) + rng.normal(0.0, 400.0, (1, 2, 3)) * t[:, None, None]
-    alpha = np.gradient(w, t, axis=0)
-    R12 = Rotation.random(400, random_state=10).as_matrix()
-    o = np.array([[-0.045, -0.01, -0.13], [0.0, -0.035, 0.17]])
-    K = [_skew(alpha[:, j]) + _skew(w[:, j]) @ _skew(w[:, j]) for j in range(2)]
-    f_fm = rng.normal(0.0, 30.0, (400, 3))
-    f_um = np.einsum("nij,nj->ni", R12, f_fm + K[1] @ o[1]) - K[0] @ o[0]
-    est, cov = _elbow(t, w, np.stack([f_um, f_fm], axis=1), R12, np.ones(400, dtype=bool))
-    np.testing.assert_allclose(est, o, atol=1e-9)
-    assert np.all(np.abs(cov) < 1e-12)
 
 
 def test_the_elbow_cannot_see_a_turn_about_the_flexion_or_the_pronation_axis_but_sees_the_others():

@@ -17,7 +17,8 @@ import pytest
 
 from tests.live.bad_lines import BAD_LINES
 from throwlab.live.protocol import LineParser
-from throwlab.live.session import LiveAnalyzer
+from throwlab.live.session import LiveAnalyzer, LiveSettings
+from throwlab.motion.pipeline import AnalysisSettings
 
 from .conftest import ADMIN_EMAIL, ADMIN_PASSWORD, PASSWORD, Api, ServerProcess, make_users, wait_for, zip_bytes
 from .live_support import (LiveClient, assert_same_throws, live_throws, make_athlete, refusal, sim_session,
@@ -152,7 +153,7 @@ def test_stream_gives_the_upload_throws_and_the_ended_session_is_the_upload(srv,
     assert files["live_stream.txt"]["sha256"] == hashlib.sha256(data).hexdigest()
     assert admin.get(f"/sessions/{sid}/files/live_stream.txt").content == data
     sj = json.loads(admin.get(f"/sessions/{sid}/files/session.json").content)
-    assert sj["ball_mass_kg"] == 0 and sj["athlete"]["handedness"] == "right"
+    assert sj["ball_mass_kg"] == 0.145 and sj["athlete"]["handedness"] == "right"   # a baseball: the default
     assert not (srv.data / "live" / f"{sid}.txt").exists()
     final = live_throws(admin, sid)
     assert {t["id"] for t in final}.isdisjoint(t["id"] for t in got)  # replaced by the job's
@@ -244,7 +245,8 @@ def test_two_live_sessions_at_once_do_not_mix(srv, admin, teams):
         c.wait_acked(len(d))
     expected = []
     for sim, data in zip(sims, streams):  # the same bytes analysed in-process
-        parser, an = LineParser(), LiveAnalyzer(sim.athlete)
+        # the server's live sessions hold a baseball unless told otherwise (issue 11)
+        parser, an = LineParser(), LiveAnalyzer(sim.athlete, LiveSettings(analysis=AnalysisSettings(ball_mass_kg=0.145)))
         found = []
         for i in range(0, len(data), 3000):
             found += an.feed(parser.feed(data[i:i + 3000]))

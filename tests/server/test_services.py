@@ -214,7 +214,8 @@ def test_check_upload_and_run_analysis_match_the_core(tmp_path, bundles):
         (tmp_path / "b" / n).write_bytes(c)
     b = load_bundle(tmp_path / "b")
     ref = session_to_dict(analyze_session(b.recording, b.athlete, replace(AnalysisSettings(),
-                                                                          ball_mass_kg=b.ball_mass_kg)))
+                                                                          ball_mass_kg=b.ball_mass_kg)),
+                          b.athlete, b.ball_mass_kg)  # the session part names the body model and the ball
     assert [json.loads(zlib.decompress(t.result_z)) for t in out.throws] == ref["throws"]
     assert out.session == {k: v for k, v in ref.items() if k != "throws"}
     with pytest.raises(InputError, match="forearm.csv missing"):

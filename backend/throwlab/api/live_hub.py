@@ -898,7 +898,7 @@ class LiveHub:
                     "paused: the online analysis resumes when a source attaches")
         return {"session": SessionPublic.of(row).model_dump(mode="json"), "state": state, "source": None,
                 "device": None, "device_detail": None, "analysis": analysis, "throws": int(row["n_throws"]),
-                "last_error": None, "alignment": None, "ball_mass_kg": float(row["live_ball_mass_kg"] or 0.0),
+                "last_error": None, "alignment": None, "ball_mass_kg": float(row["live_ball_mass_kg"]),
                 "stats": stats}
 
     # -------------------------------------------------------------------------------------------- runs

@@ -8,7 +8,8 @@ A bundle is a folder or a ``.zip`` holding
   or instead ``live_stream.txt``: a recorded live stream in the line protocol (``docs/live_protocol.md``),
   both sensors in one file, as a live session stores it — read the way the live analysis read it
   (:mod:`throwlab.live.assemble`); its malformed lines are skipped and reported as warnings;
-- ``session.json`` (optional): ``{"athlete": {...}}``, see :func:`athlete_from_json`;
+- ``session.json`` (optional): ``{"athlete": {...}, "ball": "baseball"}``, see :func:`athlete_from_json` and
+  :func:`parse_ball_mass`;
 - anything else (``calibration.json``, ``truth.json``, …): kept verbatim in ``raw_files``, not interpreted.
 
 In a zip the files may also sit inside one top-level folder (what "compress this folder" produces).
@@ -51,13 +52,17 @@ from throwlab.formats.xio_csv import (
     read_xio_chunks,
 )
 from throwlab.motion.anthropometry import (
+    BODY_TABLES,
     DEFAULT_BODY_MASS_KG,
-    FOREARM_DEFAULTS,
-    UPPER_ARM_DEFAULTS,
+    DEFAULT_BODY_TABLE,
+    HEIGHT_RANGE_M,
+    SEGMENT_PARAMETERS,
+    SEGMENTS,
+    SEXES,
     Athlete,
-    SegmentDefaults,
+    SegmentGiven,
     SegmentParams,
-    segment_params,
+    build_athlete,
 )
 from throwlab.motion.calibration import apply_calibration
 from throwlab.motion.clock import ClockError, on_one_clock
@@ -86,8 +91,26 @@ MAX_MEMBER_NAME_BYTES = 1024
 _JSON_FILES = (SESSION_FILE, CALIBRATION_FILE)
 _MiB = 1024 * 1024
 
-_SEGMENT_KEYS = ("length_m", "mass_kg", "com_from_proximal_m", "inertia_com_kgm2", "sensor_position_m")
-_ATHLETE_KEYS = ("body_mass_kg", "handedness", "upper_arm", "forearm")
+_SEGMENT_KEYS = SEGMENT_PARAMETERS
+_ATHLETE_KEYS = ("body_mass_kg", "handedness", "height_m", "sex", "body_table", "upper_arm", "forearm", "estimated")
+#: The values an athlete object's ``"estimated"`` list may name (the rest are segment parameters).
+_ESTIMABLE = ("height_m",) + tuple(f"{seg}.{k}" for seg in SEGMENTS for k in SEGMENT_PARAMETERS)
+
+#: The balls session.json's ``"ball"`` names, and their masses (kg): a regulation baseball (5–5.25 oz) and a
+#: softball (6.25–7 oz); "none": an empty hand (a towel or shadow drill).
+BALL_MASSES_KG = {"baseball": 0.145, "softball": 0.19, "none": 0.0}
+#: What the thrower holds until release when neither session.json nor the caller says otherwise.
+DEFAULT_BALL = "baseball"
+DEFAULT_BALL_MASS_KG = BALL_MASSES_KG[DEFAULT_BALL]
+BALL_MASS_RANGE_KG = (0.0, 1.0)
+
+
+def ball_name(mass_kg: float) -> str:
+    """The ball of :data:`BALL_MASSES_KG` that weighs ``mass_kg`` (within 0.5 g), else ``"other"``."""
+    for name, m in BALL_MASSES_KG.items():
+        if abs(float(mass_kg) - m) <= 5e-4:
+            return name
+    return "other"
 
 
 @dataclass(frozen=True)
@@ -125,13 +148,15 @@ class SessionBundle:
 
     Attributes:
         recording: both IMUs in SI units on their shared clock.
-        athlete: from ``session.json``, every missing value defaulted (``Athlete()`` without the file).
+        athlete: from ``session.json``, every missing value estimated (:func:`athlete_from_json`; its defaults
+            without the file), ``athlete.body_model`` saying which.
         source: the bundle path as given to :func:`load_bundle`.
         raw_files: every file of the bundle, byte for byte, keyed by its name inside the bundle (POSIX
             separators, relative to the bundle root, i.e. without the zip's top-level folder).
         warnings: things that were accepted but look wrong (e.g. unknown keys in session.json, samples one
             sensor lost, a sensor that started late or stopped early and was trimmed).
-        ball_mass_kg: session.json's top-level ``ball_mass_kg`` (0–1 kg; 0 = no ball, the default).
+        ball_mass_kg: the ball held until release, from session.json's ``ball`` / ``ball_mass_kg``
+            (:func:`parse_ball_mass`); a baseball, 0.145 kg, when it says nothing or there is no session.json.
         calibrated: the IMUs that ``calibration.json`` calibrated (applied to ``recording``, eq. 73; the raw
             values stay in ``raw_files``).
     """
@@ -141,7 +166,7 @@ class SessionBundle:
     source: str
     raw_files: dict[str, bytes]
     warnings: tuple[str, ...]
-    ball_mass_kg: float = 0.0
+    ball_mass_kg: float = DEFAULT_BALL_MASS_KG
     calibrated: tuple[str, ...] = ()
 
 
@@ -426,7 +451,7 @@ def _build(files: dict[str, bytes], imus: dict[str, ImuRecording] | None, source
         athlete, warnings = parse_session_json(files[SESSION_FILE])
         ball_mass_kg = parse_ball_mass(files[SESSION_FILE])
     else:
-        athlete, warnings, ball_mass_kg = Athlete(), [], 0.0
+        athlete, warnings, ball_mass_kg = build_athlete(), [], DEFAULT_BALL_MASS_KG
     return SessionBundle(
         recording=ArmRecording(upper_arm=upper, forearm=fore),
         athlete=athlete,
@@ -534,11 +559,13 @@ def _on_one_clock(upper: ImuRecording, fore: ImuRecording, bundle_name: str
 
 
 def parse_session_json(content: bytes) -> tuple[Athlete, list[str]]:
-    """Parse ``session.json`` content: ``{"athlete": {...}}`` (see :func:`athlete_from_json`).
+    """Parse ``session.json`` content: ``{"athlete": {...}, "ball": ..., "ball_mass_kg": ...}`` (see
+    :func:`athlete_from_json` and :func:`parse_ball_mass`).
 
     Returns:
-        (athlete, warnings): ``Athlete()`` defaults when there is no ``"athlete"``; one warning per unknown
-        key (which is ignored), e.g. ``session.json: unknown key "athelete" ignored (did you mean ...)``.
+        (athlete, warnings): the defaults of :func:`athlete_from_json` when there is no ``"athlete"``; one
+        warning per unknown key (which is ignored), e.g. ``session.json: unknown key "athelete" ignored (did
+        you mean ...)``.
 
     Raises:
         InputError: (file ``session.json``) not UTF-8, not JSON (with the line number), not an object, or
@@ -561,31 +588,55 @@ def parse_session_json(content: bytes) -> tuple[Athlete, list[str]]:
     if not isinstance(doc, dict):
         raise InputError(SESSION_FILE, f'must be a JSON object like {{"athlete": {{...}}}}, not '
                                        f"{_json_type(doc)}")
-    _warn_unknown(doc, ("athlete", "ball_mass_kg"), "", warnings)
+    _warn_unknown(doc, ("athlete", "ball", "ball_mass_kg"), "", warnings)
     athlete_obj = doc.get("athlete")
     if athlete_obj is None:
-        return Athlete(), warnings
+        return build_athlete(), warnings
     athlete, more = athlete_from_json(athlete_obj)
     return athlete, warnings + more
 
 
 def parse_ball_mass(content: bytes) -> float:
-    """session.json's optional top-level ``ball_mass_kg`` (a baseball: 0.145), 0 when absent. Call after
-    :func:`parse_session_json` has validated the file as JSON."""
+    """The ball held until release, kg, from session.json's optional top-level ``"ball"`` ("baseball" 0.145,
+    "softball" 0.19 or "none" 0; :data:`BALL_MASSES_KG`) or ``"ball_mass_kg"`` (0–1 kg; both may be given
+    when they agree); a baseball (:data:`DEFAULT_BALL_MASS_KG`) when neither is. Call after
+    :func:`parse_session_json` has validated the file as JSON.
+
+    Raises:
+        InputError: ``field`` "ball" (not one of the names) or "ball_mass_kg" (out of range, or not the
+            named ball's mass).
+    """
     doc = json.loads(content.decode("utf-8-sig"))
-    v = _number(doc, "ball_mass_kg", "", SESSION_FILE, (0.0, 1.0), "kg") if isinstance(doc, dict) else None
-    return 0.0 if v is None else v
+    if not isinstance(doc, dict):
+        return DEFAULT_BALL_MASS_KG
+    mass = _number(doc, "ball_mass_kg", "", SESSION_FILE, BALL_MASS_RANGE_KG, "kg")
+    name = doc.get("ball")
+    if name is None:
+        return DEFAULT_BALL_MASS_KG if mass is None else mass
+    key = name.strip().lower() if isinstance(name, str) else None
+    if key not in BALL_MASSES_KG:
+        raise InputError(SESSION_FILE, f"must be one of {', '.join(map(json.dumps, BALL_MASSES_KG))} (or give "
+                                       f'"ball_mass_kg" for another ball), not {_shown(name)}', field="ball")
+    if mass is not None and abs(mass - BALL_MASSES_KG[key]) > 1e-12:
+        raise InputError(SESSION_FILE, f'{mass:g} kg is not the mass of "ball": "{key}" '
+                                       f"({BALL_MASSES_KG[key]:g} kg); give one of the two", field="ball_mass_kg")
+    return BALL_MASSES_KG[key]
 
 
 def athlete_from_json(obj: Any, file: str = SESSION_FILE, path: str = "athlete") -> tuple[Athlete, list[str]]:
     """The inverse of :func:`athlete_to_json`: validate a session.json ``"athlete"`` object.
 
     Every key is optional (null counts as absent): ``body_mass_kg`` (20–250 kg, default 75),
-    ``handedness`` ("right"/"left", default "right"), and per segment ``upper_arm``/``forearm``:
-    ``length_m`` (0.1–0.6 m), ``mass_kg`` (> 0, at most 25 kg), ``com_from_proximal_m`` (0 < com < length),
-    ``inertia_com_kgm2`` ([Ixx, Iyy, Izz] > 0 and at most 2.5 kg·m², each at most the sum of the other two) and
-    ``sensor_position_m`` ([x, y, z] m in the segment frame, within 1 m of the joint). Missing values default
-    through ``segment_params(body_mass_kg, UPPER_ARM_DEFAULTS / FOREARM_DEFAULTS, ...)``.
+    ``handedness`` ("right"/"left", default "right"), ``height_m`` (1.0–2.5 m; default de Leva's sample
+    stature for the sex), ``sex`` ("male", "female" or "unspecified", the default: the mean of the two
+    tables), ``body_table`` ("de_leva_1996", the default; "dempster_winter"; "seed_table8"), and per segment
+    ``upper_arm``/``forearm``: ``length_m`` (0.1–0.6 m), ``mass_kg`` (> 0, at most 25 kg),
+    ``com_from_proximal_m`` (0 < com < length), ``inertia_com_kgm2`` ([Ixx, Iyy, Izz] > 0 and at most
+    2.5 kg·m², each at most the sum of the other two) and ``sensor_position_m`` ([x, y, z] m in the segment
+    frame, within 1 m of the joint). What is given counts as measured; the rest is estimated from the table
+    (:func:`throwlab.motion.anthropometry.build_athlete`). ``estimated`` (written by
+    :func:`athlete_to_json`): the paths (``"height_m"``, ``"upper_arm.mass_kg"``, …) whose values in the
+    object are estimates, estimated again here (so they follow a new body mass, height or table).
 
     Args:
         obj: the decoded JSON value.
@@ -602,30 +653,57 @@ def athlete_from_json(obj: Any, file: str = SESSION_FILE, path: str = "athlete")
         raise InputError(file, f"must be an object with keys {', '.join(_ATHLETE_KEYS)}, not {_json_type(obj)}",
                          field=path)
     _warn_unknown(obj, _ATHLETE_KEYS, path + ".", warnings, file)
+    estimated = _estimated(obj, path, file, warnings)
 
     body_mass_kg = _number(obj, "body_mass_kg", path, file, BODY_MASS_RANGE_KG, "kg")
     if body_mass_kg is None:
         body_mass_kg = DEFAULT_BODY_MASS_KG
-    handedness = obj.get("handedness")
-    if handedness is None:
-        handedness = "right"
-    elif not isinstance(handedness, str) or handedness.strip().lower() not in ("right", "left"):
-        raise InputError(file, f'must be "right" or "left", not {_shown(handedness)}',
-                         field=f"{path}.handedness")
-    else:
-        handedness = handedness.strip().lower()
+    handedness = _choice(obj, "handedness", ("right", "left"), "right", path, file)
+    height_m = _number(obj, "height_m", path, file, HEIGHT_RANGE_M, "m")
+    if "height_m" in estimated:
+        height_m = None
+    sex = _choice(obj, "sex", SEXES, "unspecified", path, file)
+    table = _choice(obj, "body_table", BODY_TABLES, DEFAULT_BODY_TABLE, path, file)
 
-    segments = {}
-    for key, defaults in (("upper_arm", UPPER_ARM_DEFAULTS), ("forearm", FOREARM_DEFAULTS)):
-        segments[key] = _segment(obj.get(key), body_mass_kg, defaults, f"{path}.{key}", file, warnings)
-    return Athlete(body_mass_kg=body_mass_kg, handedness=handedness, upper_arm=segments["upper_arm"],
-                   forearm=segments["forearm"]), warnings
+    given = {key: _segment_given(obj.get(key), f"{path}.{key}", file, warnings,
+                                 tuple(p.split(".", 1)[1] for p in estimated if p.startswith(key + ".")))
+             for key in SEGMENTS}
+    athlete = build_athlete(body_mass_kg, handedness, height_m, sex, table, given["upper_arm"], given["forearm"])
+    for key in SEGMENTS:
+        _check_segment(getattr(athlete, key), given[key], f"{path}.{key}", file)
+    return athlete, warnings
 
 
-def _segment(obj: Any, body_mass_kg: float, defaults: SegmentDefaults, path: str, file: str,
-             warnings: list[str]) -> SegmentParams:
+def _choice(obj: dict, key: str, allowed: tuple[str, ...], default: str, path: str, file: str) -> str:
+    """``obj[key]``, one of ``allowed`` (case and surrounding blanks ignored), ``default`` when absent/null."""
+    v = obj.get(key)
+    if v is None:
+        return default
+    if not isinstance(v, str) or v.strip().lower() not in allowed:
+        names = " or ".join(f'"{a}"' for a in allowed) if len(allowed) == 2 else \
+            ", ".join(f'"{a}"' for a in allowed[:-1]) + f' or "{allowed[-1]}"'
+        raise InputError(file, f"must be {names}, not {_shown(v)}", field=f"{path}.{key}")
+    return v.strip().lower()
+
+
+def _estimated(obj: dict, path: str, file: str, warnings: list[str]) -> tuple[str, ...]:
+    """The athlete object's ``"estimated"`` list (paths whose values are to be estimated again)."""
+    v = obj.get("estimated")
+    if v is None:
+        return ()
+    if not isinstance(v, list) or not all(isinstance(x, str) for x in v):
+        raise InputError(file, f'must be a list of value names like "upper_arm.mass_kg", not {_shown(v)}',
+                         field=f"{path}.estimated")
+    for x in v:
+        if x not in _ESTIMABLE:
+            warnings.append(f'{file}: unknown name "{x}" in "{path}.estimated" ignored')
+    return tuple(x for x in v if x in _ESTIMABLE)
+
+
+def _segment_given(obj: Any, path: str, file: str, warnings: list[str], estimated: tuple[str, ...]) -> SegmentGiven:
+    """A segment object's measured values (each validated on its own; ``estimated`` ones left out)."""
     if obj is None:
-        return segment_params(body_mass_kg, defaults)
+        return SegmentGiven()
     if not isinstance(obj, dict):
         raise InputError(file, f"must be an object with keys {', '.join(_SEGMENT_KEYS)}, not {_json_type(obj)}",
                          field=path)
@@ -641,24 +719,28 @@ def _segment(obj: Any, body_mass_kg: float, defaults: SegmentDefaults, path: str
         raise InputError(file, f"{float(inertia.max()):g} kg·m² is more than a segment of the arm can have (each "
                                f"moment at most {MAX_SEGMENT_INERTIA_KGM2:g} kg·m², about the centre of mass)",
                          field=f"{path}.inertia_com_kgm2")
+    if inertia is not None and any(inertia[k] > inertia[(k + 1) % 3] + inertia[(k + 2) % 3] + 1e-12
+                                   for k in range(3)):
+        raise InputError(file, "not physically possible: each principal moment must be at most the sum of "
+                               "the other two (check the order Ixx, Iyy, Izz and the units kg·m²)",
+                         field=f"{path}.inertia_com_kgm2")
     sensor = _vector(obj, "sensor_position_m", path, file, positive=False)
-    seg = segment_params(body_mass_kg, defaults, length_m=length_m, mass_kg=mass_kg, com_from_proximal_m=com_m,
-                         inertia_com_kgm2=inertia, sensor_position_m=sensor)
-    if com_m is not None and not com_m < seg.length_m:
-        given = "" if length_m is not None else " (the default)"
-        raise InputError(file, f"the centre of mass must lie between the joints: {com_m} m is not less than "
-                               f"the segment length {seg.length_m:g} m{given}", field=f"{path}.com_from_proximal_m")
-    if inertia is not None:
-        i = seg.inertia_com_kgm2
-        if any(i[k] > i[(k + 1) % 3] + i[(k + 2) % 3] + 1e-12 for k in range(3)):
-            raise InputError(file, "not physically possible: each principal moment must be at most the sum of "
-                                   "the other two (check the order Ixx, Iyy, Izz and the units kg·m²)",
-                             field=f"{path}.inertia_com_kgm2")
     if sensor is not None and (not (np.abs(sensor) <= MAX_SENSOR_DISTANCE_M).all()
-                               or float(np.linalg.norm(seg.sensor_position_m)) > MAX_SENSOR_DISTANCE_M):
+                               or float(np.linalg.norm(sensor)) > MAX_SENSOR_DISTANCE_M):
         raise InputError(file, f"the sensor must be within {MAX_SENSOR_DISTANCE_M:g} m of the joint "
                                f"(values are in metres)", field=f"{path}.sensor_position_m")
-    return seg
+    values = {"length_m": length_m, "mass_kg": mass_kg, "com_from_proximal_m": com_m,
+              "inertia_com_kgm2": inertia, "sensor_position_m": sensor}
+    return SegmentGiven(**{k: None if k in estimated else v for k, v in values.items()})
+
+
+def _check_segment(seg: SegmentParams, given: SegmentGiven, path: str, file: str) -> None:
+    """Checks across a segment's values, once the missing ones are estimated."""
+    if given.com_from_proximal_m is not None and not given.com_from_proximal_m < seg.length_m:
+        how = "" if given.length_m is not None else " (estimated from the height)"
+        raise InputError(file, f"the centre of mass must lie between the joints: {given.com_from_proximal_m} m "
+                               f"is not less than the segment length {seg.length_m:g} m{how}",
+                         field=f"{path}.com_from_proximal_m")
 
 
 def _is_number(v: Any) -> bool:
@@ -742,7 +824,9 @@ def athlete_to_json(athlete: Athlete) -> dict:
     """The session.json ``"athlete"`` object of ``athlete`` (every value explicit; JSON-ready types).
 
     Inverse of :func:`athlete_from_json`: ``athlete_from_json(athlete_to_json(a))[0]`` equals ``a``.
-    Units as the keys say: kg, m, kg·m²; vectors as 3-element lists.
+    Units as the keys say: kg, m, kg·m²; vectors as 3-element lists. With a ``body_model`` (an athlete built
+    from a table) also ``height_m``, ``sex``, ``body_table`` and ``estimated``: the values that are the
+    table's estimates (read back as estimates: they follow a new body mass, height or table).
     """
     def seg(s: SegmentParams) -> dict:
         return {
@@ -753,12 +837,14 @@ def athlete_to_json(athlete: Athlete) -> dict:
             "sensor_position_m": [float(x) for x in np.asarray(s.sensor_position_m).reshape(3)],
         }
 
-    return {
-        "body_mass_kg": float(athlete.body_mass_kg),
-        "handedness": athlete.handedness,
-        "upper_arm": seg(athlete.upper_arm),
-        "forearm": seg(athlete.forearm),
-    }
+    out: dict = {"body_mass_kg": float(athlete.body_mass_kg), "handedness": athlete.handedness}
+    model = athlete.body_model
+    if model is not None:
+        out.update(height_m=float(model.height_m), sex=model.sex, body_table=model.table)
+    out.update(upper_arm=seg(athlete.upper_arm), forearm=seg(athlete.forearm))
+    if model is not None:
+        out["estimated"] = list(model.estimated)
+    return out
 
 
 # ----------------------------------------------------------------------------------------------- writing
@@ -766,7 +852,7 @@ def athlete_to_json(athlete: Athlete) -> dict:
 
 def write_bundle(path: str | os.PathLike, recording: ArmRecording | Mapping[str, ImuRecording],
                  athlete: Athlete | None = None,
-                 extra_files: dict[str, bytes | str] | None = None, ball_mass_kg: float = 0.0) -> None:
+                 extra_files: dict[str, bytes | str] | None = None, ball_mass_kg: float | None = None) -> None:
     """Write a session bundle: a ``.zip`` when ``path`` ends with ``.zip``, otherwise a folder.
 
     Args:
@@ -777,7 +863,8 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording | Mapping[str,
             ``{"upper_arm": ImuRecording, "forearm": ImuRecording}`` (any rows, e.g. ``SimulatedSession.files``:
             sensors that lost samples independently; :func:`load_bundle` puts them on one clock).
         athlete: written as ``session.json`` (``{"athlete": athlete_to_json(athlete)}``) when given.
-        ball_mass_kg: written into ``session.json`` (beside the athlete, or alone) when > 0.
+        ball_mass_kg: written into ``session.json`` (beside the athlete, or alone) when given, 0 included
+            (None: not written; the reader then assumes a baseball, :data:`DEFAULT_BALL_MASS_KG`).
         extra_files: further files by name inside the bundle (POSIX relative paths); str is written as
             UTF-8. May hold ``session.json`` only when ``athlete`` is None.
 
@@ -803,9 +890,9 @@ def write_bundle(path: str | os.PathLike, recording: ArmRecording | Mapping[str,
             athlete_from_json(obj)
         except InputError as exc:
             raise ValueError(f"this athlete could not be loaded back: {exc}") from None
-        doc = {"athlete": obj, **({"ball_mass_kg": ball_mass_kg} if ball_mass_kg > 0 else {})}
+        doc = {"athlete": obj, **({"ball_mass_kg": ball_mass_kg} if ball_mass_kg is not None else {})}
         files[SESSION_FILE] = (json.dumps(doc, indent=2) + "\n").encode("utf-8")
-    elif ball_mass_kg > 0:  # the reader's default athlete, this ball
+    elif ball_mass_kg is not None:  # the reader's default athlete, this ball
         files[SESSION_FILE] = (json.dumps({"ball_mass_kg": ball_mass_kg}, indent=2) + "\n").encode("utf-8")
     for name, content in (extra_files or {}).items():
         pure = PurePosixPath(name)

@@ -14,8 +14,11 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ..motion.dynamics import load_series
+from ..motion.anthropometry import SEGMENT_PARAMETERS, SEGMENTS, TABLE_CITATIONS, Athlete
+from ..motion.dynamics import BALL_BEYOND_WRIST_M, load_series
 from ..motion.results import SessionResult, ThrowResult
+from ..motion.sensor_position import SensorPosition
+from .bundle import ball_name
 
 ROTATION_KEYS = {"upper_arm_in_ex": "upper_arm_in_ex_dps", "elbow_fx_es": "elbow_fx_es_dps",
                  "forearm_pn_sn": "forearm_pn_sn_dps"}
@@ -100,9 +103,54 @@ def throw_to_dict(th: ThrowResult, arrays: bool = False) -> dict:
     }
 
 
-def session_to_dict(res: SessionResult) -> dict:
-    """The whole session in the output contract."""
-    return {
+def athlete_to_dict(athlete: Athlete) -> dict:
+    """The contract's ``athlete``: the body parameters the loads were computed with (session.json's
+    ``"athlete"`` units: kg, m, kg·m²; inertia about the centre of mass, segment axes X, Y, Z) and
+    ``body_model``: the table (its name and citation), sex, height and, per value, "measured" or "estimated";
+    ``body_model`` is null for an athlete whose segments the caller set directly (no table involved)."""
+    def seg(s) -> dict:
+        return {"length_m": round(float(s.length_m), 5), "mass_kg": round(float(s.mass_kg), 5),
+                "com_from_proximal_m": round(float(s.com_from_proximal_m), 5),
+                "inertia_com_kgm2": _r(s.inertia_com_kgm2, 7), "sensor_position_m": _r(s.sensor_position_m, 5)}
+
+    m = athlete.body_model
+    model = None if m is None else {
+        "table": m.table, "citation": TABLE_CITATIONS[m.table], "sex": m.sex,
+        "height_m": round(float(m.height_m), 4), "hand_length_m": round(float(m.hand_length_m), 5),
+        "sources": {"height_m": m.height_source,
+                    **{name: {k: m.source(f"{name}.{k}") for k in SEGMENT_PARAMETERS} for name in SEGMENTS}}}
+    return {"body_mass_kg": round(float(athlete.body_mass_kg), 3), "handedness": athlete.handedness,
+            "upper_arm": seg(athlete.upper_arm), "forearm": seg(athlete.forearm), "body_model": model}
+
+
+def ball_to_dict(mass_kg: float) -> dict:
+    """The contract's ``ball``: which ball (``"baseball"``, ``"softball"``, ``"none"`` or ``"other"``), its
+    mass, and where it is held: a point mass on the forearm's long axis beyond the wrist until each throw's
+    ``kinetics.release_s`` (the peak of upper-arm internal rotation)."""
+    return {"name": ball_name(mass_kg), "mass_kg": round(float(mass_kg), 4),
+            "beyond_wrist_m": BALL_BEYOND_WRIST_M, "held_until": "release"}
+
+
+#: the body model's word for each sensor-position source: declared = measured; from the throws (the data's
+#: own estimate, motion/sensor_position.py); the population default = estimated
+POSITION_SOURCE = {"declared": "measured", "estimated": "from the throws", "default": "estimated"}
+
+
+def sensor_position_to_dict(p: SensorPosition) -> dict:
+    """One IMU's position on its segment in the output contract (m, segment frame, from the proximal joint)."""
+    v = lambda x, nd=4: None if x is None else _r(x, nd)  # noqa: E731
+    return {"position_m": _r(p.position_m, 4), "source": p.source, "estimate_m": v(p.estimate_m),
+            "standard_error_m": v(p.se_m, 5), "throws_used": p.n_throws,
+            "estimated_from_clipped_throws": p.from_clipped, "declared_m": v(p.declared_m),
+            "declared_distance_from_estimate_m": None if p.difference_m is None else round(p.difference_m, 4),
+            "disagrees": p.disagrees}
+
+
+def session_to_dict(res: SessionResult, athlete: Athlete | None = None, ball_mass_kg: float | None = None) -> dict:
+    """The whole session in the output contract; with ``athlete`` and ``ball_mass_kg`` (what the analysis was
+    given) also the contract's ``athlete`` and ``ball`` objects (:func:`athlete_to_dict`,
+    :func:`ball_to_dict`)."""
+    out = {
         "sample_rate_hz": round(res.sample_rate_hz, 6),
         "handedness": res.handedness,
         "alignment": {seg: {"R_seg_imu": _r(a.R_seg_imu, 9), "axis_share": _f(a.axis_share, 4),
@@ -113,8 +161,26 @@ def session_to_dict(res: SessionResult) -> dict:
         "alignment_source": res.alignment_source,
         "still_windows_s": [[round(a, 6), round(b, 6)] for a, b in res.still_windows_s],
         "warnings": list(res.warnings),
-        "throws": [throw_to_dict(th) for th in res.throws],
     }
+    if res.sensor_positions is not None:
+        out["sensor_positions"] = {imu: sensor_position_to_dict(p) for imu, p in res.sensor_positions.items()}
+    if res.accel_bias is not None:
+        out["accelerometer_bias"] = {imu: {"bias_mps2": _r(b.bias_mps2, 5), "standard_error_mps2": _r(b.se_mps2, 5),
+                                           "gravity_mps2": round(b.g_mps2, 5), "applied": b.applied,
+                                           "reason": b.reason, "stills_used": b.n_stills,
+                                           "rms_residual_mps2": None if not np.isfinite(b.rms_residual_mps2)
+                                           else round(b.rms_residual_mps2, 5)}
+                                     for imu, b in res.accel_bias.items()}
+    if athlete is not None:
+        out["athlete"] = athlete_to_dict(athlete)
+        for seg, p in (res.sensor_positions or {}).items():   # the position the loads were computed with
+            out["athlete"][seg]["sensor_position_m"] = _r(p.position_m, 5)
+            if out["athlete"]["body_model"] is not None:
+                out["athlete"]["body_model"]["sources"][seg]["sensor_position_m"] = POSITION_SOURCE[p.source]
+    if ball_mass_kg is not None:
+        out["ball"] = ball_to_dict(ball_mass_kg)
+    out["throws"] = [throw_to_dict(th) for th in res.throws]
+    return out
 
 
 class NonFiniteResult(ValueError):

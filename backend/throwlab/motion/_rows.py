@@ -1,4 +1,4 @@
-"""Row-wise sums, lengths and cross products of (N, 3) arrays.
+"""Row-wise sums, lengths, cross products and cross-product matrices of (N, 3) arrays.
 
 numpy's reductions over a short last axis (``v.sum(axis=1)``, ``np.linalg.norm(v, axis=1)`` on (N, 3)) cost
 about 20–30 ns per row, which dominates a session's still detection and shows in every throw. Adding the
@@ -27,3 +27,10 @@ def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     ax, ay, az = a[..., 0], a[..., 1], a[..., 2]
     bx, by, bz = b[..., 0], b[..., 1], b[..., 2]
     return np.stack([ay * bz - az * by, az * bx - ax * bz, ax * by - ay * bx], axis=-1)
+
+
+def skew(w: np.ndarray) -> np.ndarray:
+    """(N, 3, 3) the cross-product matrices [w×] of (N, 3) ``w`` ([w×] v = w × v)."""
+    z = np.zeros(w.shape[0])
+    return np.stack([np.stack([z, -w[:, 2], w[:, 1]], 1), np.stack([w[:, 2], z, -w[:, 0]], 1),
+                     np.stack([-w[:, 1], w[:, 0], z], 1)], 1)

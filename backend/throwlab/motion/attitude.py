@@ -201,8 +201,14 @@ def strapdown_final(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray) 
     a matrix per sample. Shapes as :func:`strapdown`; returns (3, 3) or (k, 3, 3)."""
     if t_s.shape[0] < 2:
         return R0_g_imu.copy()
+    return final_from_increments(_increment_quats(t_s, gyr_rps), R0_g_imu)
+
+
+def final_from_increments(q_inc: np.ndarray, R0_g_imu: np.ndarray) -> np.ndarray:
+    """:func:`strapdown_final` from its increments ``q_inc`` (4, N−1, …) (components-first quaternions, as
+    ``_increment_quats`` makes them: computed once, shared by several consumers). Returns (3, 3) or (k, 3, 3)."""
     q0 = np.moveaxis(Rotation.from_matrix(R0_g_imu).as_quat(), -1, 0)          # (4, …)
-    q = np.concatenate([q0[:, None], _increment_quats(t_s, gyr_rps)], axis=1)
+    q = np.concatenate([q0[:, None], q_inc], axis=1)
     while q.shape[1] > 1:
         if q.shape[1] % 2:   # the odd last one waits a pass, multiplied by the identity
             q = np.concatenate([q, np.zeros_like(q[:, :1]) + np.reshape([0.0, 0.0, 0.0, 1.0],

@@ -93,9 +93,10 @@ from typing import Sequence
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from ._rows import cross
+from ._rows import cross, row_norm
 from .attitude import _HAMILTON, _bilinear_apply, _increment_quats, _prefix_product_c, _quat_matrices
 from .segmentation import Window
+from .sensor_position import elbow_from_sensors
 
 IMUS = ("upper_arm", "forearm")
 E_X = np.array([1.0, 0.0, 0.0])
@@ -126,7 +127,8 @@ class MountSettings:
     (``MountCheck.motion_suspect``): a sensor moved during it (clean throws: ≤ 0.3°).
     use_elbow_position: also look for turns about the axes the elbow's angles cannot see (the upper arm's X,
     the forearm's Z) in the elbow's position in each sensor's frame, per fast motion; elbow_min_rate_dps: a
-    motion is used for it when a gyro reaches this rate (a throw: the fit needs large ω² and α);
+    motion is used for it when a gyro reaches this rate (a throw: the fit needs large ω² and α), over
+    ± elbow_window_s about its peak rate (the rest of the motion adds little but time);
     elbow_min_lever_m: … and when the elbow lies at least this far from the unseen axis in the sensor's frame;
     elbow_max_se_deg: … and its angle about it is this certain; elbow_min_shift_m: a step there must also move
     the elbow by this much in the sensor's frame (the forearm sensor sits only ~3 cm off its long axis: its
@@ -150,6 +152,7 @@ class MountSettings:
     min_misfit_deg: float = 1.0
     use_elbow_position: bool = True
     elbow_min_rate_dps: float = 500.0
+    elbow_window_s: float = 0.3
     elbow_min_lever_m: float = 0.015
     elbow_min_shift_m: float = 0.002
     elbow_max_se_deg: float = 1.0
@@ -225,6 +228,11 @@ class MountCheck:
     motion_elbow_angle_deg: (W−1, 2) per motion, the angle of the elbow's position about the upper arm's X and
     the forearm's Z in their segment frames (with the mounts in force), NaN where not estimated (slow
     motions): it steps when a sensor turns about the axis the elbow's angles cannot see.
+    elbow_imu_m: (W−1, 2, 3) per motion the vector from each sensor (0 upper arm, 1 forearm) to the elbow in
+    the sensor's own frame, m (NaN: a slow motion, or one with a clipped sample); elbow_cov_m2: (W−1, 2, 3, 3)
+    its covariance (sensor_position.elbow_from_sensors), m². elbow_clipped_imu_m, elbow_clipped_cov_m2: the same
+    for the fast motions with a clipped sample, estimated without those samples (NaN elsewhere; not used for
+    slips: leaving out a throw's fastest samples moves its estimate).
     """
 
     still_off_hinge_deg: np.ndarray
@@ -239,6 +247,10 @@ class MountCheck:
     slips: tuple[MountSlip, ...]
     R_seg_imu: dict[str, np.ndarray]
     motion_elbow_angle_deg: np.ndarray
+    elbow_imu_m: np.ndarray
+    elbow_cov_m2: np.ndarray
+    elbow_clipped_imu_m: np.ndarray
+    elbow_clipped_cov_m2: np.ndarray
 
 
 # ------------------------------------------------------------------------------------------------ the data
@@ -258,14 +270,18 @@ class _Samples:
     up_fm: np.ndarray    # (M, 3) the vertical in the forearm sensor's frame
     epoch: np.ndarray    # (M,) heading epoch: +1 after every motion with a clipped gyro sample (see _fit)
     motion_epoch: np.ndarray  # (W−1,) the epoch of each motion's start
+    elbow_clipped: np.ndarray      # (W−1, 2, 3) as elbow, for the fast motions with a clipped sample, without
+    elbow_clipped_cov: np.ndarray  # those samples (NaN elsewhere): for the sensors' positions, not for slips
 
 
-def thinned_strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray, step: int) -> np.ndarray:
+def thinned_strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray, step: int,
+                      q_inc: np.ndarray | None = None) -> np.ndarray:
     """R_g_imu at samples 0, step, 2·step, … (≤ N−1) of :func:`attitude.strapdown` — the same Magnus increments
     composed in blocks of ``step`` (a power of two) instead of one by one, and only those attitudes made into
-    matrices. t_s (N,) s; gyr_rps (N, k, 3) bias-corrected rad/s; R0_g_imu (k, 3, 3). Returns (n, k, 3, 3).
-    On components-first quaternions throughout (attitude's kernels: no scipy Rotation objects)."""
-    q = _increment_quats(t_s, gyr_rps)                                 # (4, N−1, k)
+    matrices. t_s (N,) s; gyr_rps (N, k, 3) bias-corrected rad/s; R0_g_imu (k, 3, 3); q_inc: the increments
+    (4, N−1, k) when already computed (the pipeline's heading chain has them), else made here. Returns
+    (n, k, 3, 3). On components-first quaternions throughout (attitude's kernels: no scipy Rotation objects)."""
+    q = _increment_quats(t_s, gyr_rps) if q_inc is None else q_inc    # (4, N−1, k)
     n_blocks = q.shape[1] // step
     q = q[:, :n_blocks * step].reshape((4, n_blocks, step) + q.shape[2:])
     while q.shape[2] > 1:                                              # pairwise, in order: log₂ step passes
@@ -278,15 +294,17 @@ def thinned_strapdown(t_s: np.ndarray, gyr_rps: np.ndarray, R0_g_imu: np.ndarray
 
 def _samples(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray, ua: ImuAtStills,
              fa: ImuAtStills, fit_rate_hz: float, gyro_clipped: np.ndarray | None, acc_clipped: np.ndarray | None,
-             elbow_min_rate_dps: float) -> _Samples:
+             elbow_min_rate_dps: float, elbow_window_s: float,
+             increments: dict[tuple[int, int], np.ndarray] | None = None) -> _Samples:
     """Every still's relative attitude, and the motions' from both IMUs strapped down from each still's
     attitude (bias linear in time between the still means, as the pipeline does), thinned; and per motion
-    the elbow's position in each sensor's frame (see _elbow)."""
+    the elbow's position in each sensor's frame (sensor_position.elbow_from_sensors)."""
     fs = (t_s.shape[0] - 1) / max(float(t_s[-1] - t_s[0]), 1e-9)
     step = 2 ** max(0, int(round(np.log2(max(fs / fit_rate_hz, 1.0)))))
     R_s = np.swapaxes(ua.R_g_imu, 1, 2) @ fa.R_g_imu
     W = len(stills)
     elbow, elbow_cov = np.full((max(W - 1, 0), 2, 3), np.nan), np.full((max(W - 1, 0), 2, 3, 3), np.nan)
+    elbow_clipped, elbow_clipped_cov = elbow.copy(), elbow_cov.copy()
     parts = []
     epoch = 0
     motion_epoch = np.zeros(max(W - 1, 0), dtype=int)
@@ -304,17 +322,28 @@ def _samples(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray, u
         gyr = np.stack([imu.gyr_rps[i0:i1] - (imu.bias_rps[k] + frac * (imu.bias_rps[k + 1] - imu.bias_rps[k]))
                         for imu in (ua, fa)], axis=1)
         fast = float(np.max(np.abs(gyr))) >= np.radians(elbow_min_rate_dps)
-        # a fast motion (a throw) at every sample: the elbow's position needs its fastest few tens of ms
-        R = thinned_strapdown(t, gyr, np.stack([ua.R_g_imu[k], fa.R_g_imu[k]]), 1 if fast else step)
+        q = (increments or {}).get((i0, i1))
+        if q is None or q.shape != (4, t.size - 1, 2):
+            q = _increment_quats(t, gyr)
+        R = thinned_strapdown(t, gyr, np.stack([ua.R_g_imu[k], fa.R_g_imu[k]]), step, q)
         R12, up_fm = np.swapaxes(R[:, 0], 1, 2) @ R[:, 1], R[:, 1, 2, :]
         ok = np.ones(t.size, dtype=bool) if gyro_clipped is None else ~gyro_clipped[i0:i1]
         if fast:
+            # the elbow's position needs a fast motion's (a throw's) fastest part at every sample: strapped down
+            # again at full rate over ± elbow_window_s about its peak rate, from the thinned attitude before it
+            peak = int(np.argmax(row_norm(gyr[:, 0]) + row_norm(gyr[:, 1])))
+            half = int(round(elbow_window_s * fs))
+            a, b = max(0, (peak - half) // step) * step, min(t.size, peak + half + 1)
+            Rw = thinned_strapdown(t[a:b], gyr[a:b], R[a // step], 1, q[:, a:b - 1])
+            acc = np.stack([ua.acc_mps2[i0 + a:i0 + b], fa.acc_mps2[i0 + a:i0 + b]], axis=1)
+            acc_ok = np.ones(b - a, dtype=bool) if acc_clipped is None else ~acc_clipped[i0 + a:i0 + b]
+            args = (t[a:b], gyr[a:b], acc, np.swapaxes(Rw[:, 0], 1, 2) @ Rw[:, 1])
             # only a motion without a clipped sample: the clipped ones are its most telling, and leaving them
             # out makes each throw's estimate lean differently (a false step)
-            if ok.all() and (acc_clipped is None or not acc_clipped[i0:i1].any()):
-                elbow[k], elbow_cov[k] = _elbow(t, gyr, np.stack([ua.acc_mps2[i0:i1], fa.acc_mps2[i0:i1]], axis=1),
-                                                R12, ok)
-            R12, up_fm = R12[::step], up_fm[::step]
+            if ok.all() and acc_ok.all():
+                elbow[k], elbow_cov[k] = elbow_from_sensors(*args, ok[a:b])
+            else:   # for the sensors' positions only: without the clipped samples (recovered runs strapped down)
+                elbow_clipped[k], elbow_clipped_cov[k] = elbow_from_sensors(*args, ok[a:b] & acc_ok)
         # the relative attitude is lost from a motion's first clipped gyro sample on, and the stills after it
         # carry the loss as a relative heading (their tilt is re-levelled): a new epoch
         lost = int(np.argmin(ok)) if not ok.all() else t.size
@@ -327,40 +356,8 @@ def _samples(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray, u
                     np.ascontiguousarray(np.swapaxes(R12, 1, 2)), elbow, elbow_cov,
                     np.bincount(pos, weights=w, minlength=max(2 * W - 1, 1)),
                     np.concatenate([p[4] for p in parts]),
-                    np.concatenate([np.full(p[0].shape[0], p[5]) for p in parts]), motion_epoch)
-
-
-def _skew(w: np.ndarray) -> np.ndarray:
-    """(M, 3, 3) [w×] of (M, 3) w."""
-    z = np.zeros(w.shape[0])
-    return np.stack([np.stack([z, -w[:, 2], w[:, 1]], 1), np.stack([w[:, 2], z, -w[:, 0]], 1),
-                     np.stack([-w[:, 1], w[:, 0], z], 1)], 1)
-
-
-def _elbow(t_s: np.ndarray, gyr_rps: np.ndarray, acc_mps2: np.ndarray, R12: np.ndarray, keep: np.ndarray
-           ) -> tuple[np.ndarray, np.ndarray]:
-    """The elbow's position in each sensor's frame (2, 3) m and its covariance (2, 3, 3) m², over one motion.
-
-    Both sensors see the same elbow (Seel, Schauer & Raisch 2012's joint position, here with the sensors'
-    relative attitude known): ``f_um + K_um o_um = R_um←fm (f_fm + K_fm o_fm)``, K = [α×] + [ω×]² of each
-    sensor's body rates ω (bias-corrected) and their derivative α, f the specific force, o the vector from the
-    sensor to the elbow — linear least squares in (o_um, o_fm) over the samples ``keep`` (n,) bool (the others
-    clipped). The covariance is the residual's scatter times (LᵀL)⁻¹. t_s (n,); gyr_rps and acc_mps2
-    (n, 2, 3); R12 (n, 3, 3)."""
-    if np.count_nonzero(keep) < 8:
-        return np.full((2, 3), np.nan), np.full((2, 3, 3), np.nan)
-    alpha = np.gradient(gyr_rps, t_s, axis=0)[keep]
-    R12, w, f = R12[keep], gyr_rps[keep], acc_mps2[keep]
-    K = [_skew(alpha[:, j]) + _skew(w[:, j]) @ _skew(w[:, j]) for j in range(2)]
-    L = np.concatenate([K[0], -(R12 @ K[1])], axis=2).reshape(-1, 6)
-    y = (np.einsum("nij,nj->ni", R12, f[:, 1]) - f[:, 0]).reshape(-1)
-    N = L.T @ L
-    if np.linalg.cond(N) > 1e12:
-        return np.full((2, 3), np.nan), np.full((2, 3, 3), np.nan)
-    o = np.linalg.solve(N, L.T @ y)
-    sigma2 = float(np.sum((L @ o - y) ** 2)) / max(y.size - 6, 1)
-    C = sigma2 * np.linalg.inv(N)
-    return o.reshape(2, 3), np.stack([C[:3, :3], C[3:, 3:]])
+                    np.concatenate([np.full(p[0].shape[0], p[5]) for p in parts]), motion_epoch,
+                    elbow_clipped, elbow_clipped_cov)
 
 
 def _rotvecs(theta: np.ndarray) -> dict[str, np.ndarray]:
@@ -740,7 +737,8 @@ def _still_angles(R_um_fm: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarr
 
 def mount_check(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray, upper_arm: ImuAtStills,
                 forearm: ImuAtStills, settings: MountSettings = MountSettings(),
-                gyro_clipped: np.ndarray | None = None, acc_clipped: np.ndarray | None = None) -> MountCheck:
+                gyro_clipped: np.ndarray | None = None, acc_clipped: np.ndarray | None = None,
+                increments: dict[tuple[int, int], np.ndarray] | None = None) -> MountCheck:
     """Detect strap slips from the elbow's angles (A) and position (B) and re-align after each (module docstring).
 
     t_s: (N,) s, the recording's clock; stills: the W still windows from the alignment posture on (the
@@ -750,6 +748,9 @@ def mount_check(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray
     its range (recovered gyro runs included): a motion's relative attitude is not used from its first clipped
     gyro sample on, the stills after it get a free relative heading (a new epoch), and a throw with either
     kind gives no elbow position.
+    increments: optionally, per motion (its sample range (i0, i1) from the end of one still to the start of the
+    next, inclusive), both gyros' Magnus increments (4, i1 − i0 − 1, 2) as the pipeline's heading chain made
+    them with the same bias model: reused instead of computed again.
     Right-arm data (a left arm mirrored first, as the pipeline does). Inputs are not modified. ValueError
     when the shapes do not agree."""
     W = len(stills)
@@ -769,7 +770,8 @@ def mount_check(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray
     R_um_fm = A0["upper_arm"] @ np.swapaxes(upper_arm.R_g_imu, 1, 2) @ forearm.R_g_imu @ A0["forearm"].T
     flex, off, pron = _still_angles(R_um_fm)
     S = _samples(np.asarray(t_s, dtype=float), stills, np.asarray(still_t_s, dtype=float), upper_arm, forearm,
-                 settings.fit_rate_hz, gyro_clipped, acc_clipped, settings.elbow_min_rate_dps)
+                 settings.fit_rate_hz, gyro_clipped, acc_clipped, settings.elbow_min_rate_dps,
+                 settings.elbow_window_s, increments)
     fit, found = _search(S, A0, W, settings) if W >= 3 else (_with_cut(S, A0, (), {}, settings), ())
     noise = fit.noise
     # the mounts in force from each still on, from the elbow's angles
@@ -826,4 +828,6 @@ def mount_check(t_s: np.ndarray, stills: Sequence[Window], still_t_s: np.ndarray
         motion_misfit_deg=misfit, motion_suspect=np.nan_to_num(misfit, nan=0.0) > misfit_thr,
         misfit_threshold_deg=misfit_thr, noise_deg=float(np.degrees(noise)),
         step_threshold_deg=float(settings.noise_factor * np.degrees(noise)), min_slip_deg=settings.min_slip_deg,
-        slips=tuple(out), R_seg_imu=R_seg_imu, motion_elbow_angle_deg=np.degrees(phi))
+        slips=tuple(out), R_seg_imu=R_seg_imu, motion_elbow_angle_deg=np.degrees(phi),
+        elbow_imu_m=S.elbow, elbow_cov_m2=S.elbow_cov, elbow_clipped_imu_m=S.elbow_clipped,
+        elbow_clipped_cov_m2=S.elbow_clipped_cov)

@@ -13,9 +13,10 @@ from typing import Callable
 
 import numpy as np
 
+from .accel_bias import AccelBias, AccelBiasSettings, estimate_accel_bias
 from .alignment import Alignment, align_imu
 from .anthropometry import Athlete
-from .attitude import strapdown, strapdown_final, triad
+from .attitude import _increment_quats, final_from_increments, strapdown, triad
 from .chain_timing import positive_lobe
 from .dynamics import ArmMotion, Ball, JointLoads, default_ball_position, joint_loads, load_series
 from .errors import AnalysisError
@@ -29,6 +30,7 @@ from .recording import STANDARD_GRAVITY_MPS2, ArmRecording, ImuRecording
 from .results import TIMING_KEYS, Peak, SessionResult, ThrowQuality, ThrowResult
 from .rotations import rotation_rates
 from .segmentation import SegmentationSettings, SessionLayout, Window, session_layout
+from .sensor_position import SensorPosition, SensorPositionSettings, sensor_positions
 from .trajectory import ArmPath, arm_path, free_acceleration
 
 Progress = Callable[[str, float], None]
@@ -48,6 +50,10 @@ class AnalysisSettings:
     reading (dip within mag_dip_tolerance_deg, field strength within mag_norm_tolerance) and with the
     gyroscope-propagated heading (within mag_heading_tolerance_deg); otherwise the heading is propagated by
     the gyroscope from the alignment posture (see ``_initial_attitude``).
+    accel_bias: each accelerometer's bias from the session's stills (|a − b| = g: accel_bias.py), subtracted
+    before the alignment when the stills agree.
+    sensor_position: where each IMU sits on its segment — declared, estimated from the throws (the elbow both
+    sensors share: sensor_position.py; it needs the mount check's pass) or the default.
     ball_mass_kg: 0 = no ball; release is taken at the peak of upper-arm internal rotation (ball release
     coincides with it within a few ms in pitching: Fleisig et al. 1995).
     """
@@ -68,6 +74,8 @@ class AnalysisSettings:
     mount: MountSettings = field(default_factory=MountSettings)
     check_mount: bool = True         # strap slip: detect a sensor turning on its segment and re-align (mount.py)
     max_slip_in_throw_deg: float = 4.0   # a slip inside a throw's motion larger than this makes the throw bad
+    sensor_position: SensorPositionSettings = field(default_factory=SensorPositionSettings)
+    accel_bias: AccelBiasSettings = field(default_factory=AccelBiasSettings)
     recover_clipped: bool = True     # reconstruct clipped gyroscope runs where the physics allows (clipping.py)
     ball_mass_kg: float = 0.0        # a ball at the hand until release (the peak of internal rotation)
     seed_simplified_dynamics: bool = False  # the seed's eqs 66/68 instead of full Newton–Euler
@@ -147,16 +155,25 @@ def gyro_attitudes_at_stills(imu: ImuRecording, stills: tuple[Window, ...], R_fi
 
 
 def _gyro_attitudes_at_stills(means: tuple[_StillMeans, ...], stills: tuple[Window, ...],
-                              R_first: tuple[np.ndarray, ...]) -> list[list[np.ndarray]]:
+                              R_first: tuple[np.ndarray, ...],
+                              increments: dict[tuple[int, int], np.ndarray] | None = None) -> list[list[np.ndarray]]:
     """:func:`gyro_attitudes_at_stills` for several IMUs on one clock (each with its session still means and
     (3, 3) start attitude) at once: one strapdown call per gap between stills for all of them, each IMU
-    exactly as on its own. Returns one list of (3, 3) per IMU."""
+    exactly as on its own. Returns one list of (3, 3) per IMU; ``increments`` (a dict), when given, receives
+    each gap's Magnus increments (4, n − 1, k) under its sample range (i0, i1), for the mount check."""
     t_s = means[0].imu.t_s
     out = [[R] for R in R_first]
     for a, b in zip(stills[:-1], stills[1:]):
         i0, i1 = a.i1 - 1, b.i0 + 1
         gyr = np.stack([m.imu.gyr_rps[i0:i1] - _bias_series(m, a, b, i0, i1) for m in means], axis=1)
-        R_pred = strapdown_final(t_s[i0:i1], gyr, np.stack([o[-1] for o in out]))      # (k, 3, 3)
+        R0 = np.stack([o[-1] for o in out])
+        if i1 - i0 < 2:
+            R_pred = R0.copy()
+        else:
+            q = _increment_quats(t_s[i0:i1], gyr)
+            if increments is not None:
+                increments[(i0, i1)] = q
+            R_pred = final_from_increments(q, R0)                                       # (k, 3, 3)
         for m, o, R in zip(means, out, R_pred):
             up = m.of("acc_mps2", b)
             h_imu, h_g = _horizontal_pair(R, up)
@@ -170,16 +187,18 @@ def _with_gyro_headings(ctx: dict[str, "_ImuContext"], stills: tuple[Window, ...
     needs them (no usable magnetometer), then for every IMU that has a start attitude ``R_first`` in
     ``stills[0]`` in one pass (both IMUs share the clock); the others get none."""
     names = tuple(n for n in ctx if R_first[n] is not None)
+    increments: dict[tuple[int, int], np.ndarray] = {}
 
     @functools.cache
     def headings() -> dict[str, dict[int, np.ndarray]]:
-        Rs = _gyro_attitudes_at_stills(tuple(ctx[n].means for n in names), stills, tuple(R_first[n] for n in names))
+        Rs = _gyro_attitudes_at_stills(tuple(ctx[n].means for n in names), stills, tuple(R_first[n] for n in names),
+                                       increments if names == IMUS else None)
         return {n: {w.i0: R for w, R in zip(stills, R_n)} for n, R_n in zip(names, Rs)}
 
     def of(name: str) -> Callable[[], dict[int, np.ndarray] | None]:
         return (lambda: headings()[name]) if name in names else (lambda: None)
 
-    return {n: replace(c, gyro_R_at_still=of(n)) for n, c in ctx.items()}
+    return {n: replace(c, gyro_R_at_still=of(n), gyro_increments=lambda: increments) for n, c in ctx.items()}
 
 
 @dataclass(frozen=True)
@@ -191,6 +210,8 @@ class _ImuContext:
     alignment: Alignment
     mag_ref_g: np.ndarray | None
     gyro_R_at_still: Callable[[], dict[int, np.ndarray] | None] = lambda: None  # see _with_gyro_headings
+    # both IMUs' Magnus increments per gap between stills (filled with gyro_R_at_still): for the mount check
+    gyro_increments: Callable[[], dict[tuple[int, int], np.ndarray]] = lambda: {}
 
 
 def heading_difference_deg(R_a: np.ndarray, R_b: np.ndarray) -> float:
@@ -470,8 +491,12 @@ class _Mounts:
 def _mount_check(ctx: dict[str, _ImuContext], layout: SessionLayout, t_s: np.ndarray,
                  clipped: dict[str, np.ndarray], settings: AnalysisSettings) -> _Mounts:
     """Strap slip: the mount check over the stills from the alignment posture on (its gyro-propagated attitudes
-    are the ones the heading checks use: computed once per session)."""
-    stills = layout.stills[layout.stills.index(layout.neutral):]
+    are the ones the heading checks use: computed once per session). Without an alignment trial (a reused
+    alignment whose start attitudes are known: a live session's later stretch) over all stills, for the
+    elbow's position only: no slip is looked for against an alignment not made on this recording."""
+    stills = layout.stills[layout.stills.index(layout.neutral):] if layout.neutral is not None else layout.stills
+    mount_settings = settings.mount if layout.neutral is not None else \
+        replace(settings.mount, max_slips=0, use_elbow_position=False)
     imus = []
     for name in IMUS:
         c = ctx[name]
@@ -479,9 +504,10 @@ def _mount_check(ctx: dict[str, _ImuContext], layout: SessionLayout, t_s: np.nda
         imus.append(ImuAtStills(c.imu.gyr_rps, c.imu.acc_mps2, np.stack([c.means.of("gyr_rps", w) for w in stills]),
                                 np.stack([R_at[w.i0] for w in stills]), c.alignment.R_seg_imu))
     still_t = np.array([ctx["upper_arm"].means.of("t_s", w) for w in stills])
-    chk = mount_check(t_s, stills, still_t, *imus, settings.mount,
+    chk = mount_check(t_s, stills, still_t, *imus, mount_settings,
                       gyro_clipped=clipped["upper_arm_gyroscope"] | clipped["forearm_gyroscope"],
-                      acc_clipped=clipped["upper_arm_accelerometer"] | clipped["forearm_accelerometer"])
+                      acc_clipped=clipped["upper_arm_accelerometer"] | clipped["forearm_accelerometer"],
+                      increments=ctx["upper_arm"].gyro_increments())
     return _Mounts(chk, stills)
 
 
@@ -519,6 +545,65 @@ def _mount_of_throw(mount: _Mounts | None, pre: Window, post: Window, t_s: np.nd
     return {n: chk.R_seg_imu[n][k] for n in IMUS}, bad, warn, info
 
 
+def _declared_position(athlete: Athlete, imu: str) -> np.ndarray | None:
+    """(3,) the sensor position the caller gave, or None when the athlete's body model says it was left out
+    (then the segment holds the population default)."""
+    model = athlete.body_model
+    if model is not None and model.source(f"{imu}.sensor_position_m") != "measured":
+        return None
+    return getattr(athlete, imu).sensor_position_m
+
+
+def _sensor_positions(mount: "_Mounts | None", athlete: Athlete, settings: AnalysisSettings
+                      ) -> dict[str, SensorPosition]:
+    """Each IMU's position on its segment (module sensor_position), from the mount check's per-throw elbow
+    estimates (none without the check: declared or default)."""
+    if mount is None:
+        elbow, cov, R = np.zeros((0, 2, 3)), np.zeros((0, 2, 3, 3)), {n: np.eye(3) for n in IMUS}
+    else:
+        elbow, cov = mount.check.elbow_imu_m, mount.check.elbow_cov_m2
+        R = {n: mount.check.R_seg_imu[n][0] for n in IMUS}
+    return sensor_positions(elbow, cov, R, {n: getattr(athlete, n).length_m for n in IMUS},
+                            {n: _declared_position(athlete, n) for n in IMUS},
+                            {n: getattr(athlete, n).sensor_position_m for n in IMUS}, settings.sensor_position,
+                            None if mount is None else mount.check.elbow_clipped_imu_m,
+                            None if mount is None else mount.check.elbow_clipped_cov_m2)
+
+
+def _cm(v: np.ndarray) -> str:
+    return "(" + ", ".join(f"{100 * x:.1f}" for x in v) + ") cm"
+
+
+def _position_notes(positions: dict[str, SensorPosition]) -> tuple[list[str], list[str], list[str]]:
+    """(session warnings, throw warnings, throw info) about the sensor positions used: a default, or a
+    declared one the data contradict, costs the loads their accuracy (a warning on every throw); a declared one
+    the estimate replaced costs nothing (info)."""
+    session, throw, info = [], [], []
+    for imu, p in positions.items():
+        who = f"the {imu.replace('_', ' ')} sensor"
+        if p.source == "default":
+            session.append(f"{who}'s position on the arm is not known (not in session.json, and no throw "
+                           f"could measure it: too slow, or clipped): the default {_cm(p.position_m)} was used, "
+                           "so the loads may be off by tens of %")
+            throw.append(f"{who}'s position on the arm is a default, not measured: loads may be off by tens of %")
+        elif p.source == "estimated" and p.from_clipped:
+            session.append(f"{who}'s position on the arm was measured only from throws with clipped samples "
+                           f"{_cm(p.position_m)}: less certain (about 2 cm), so the loads may be off by a few %")
+            throw.append(f"{who}'s position was measured only from clipped throws: loads may be off by a few %")
+        elif p.disagrees and p.source == "estimated":
+            session.append(f"{who}'s declared position {_cm(p.declared_m)} is {100 * p.difference_m:.1f} cm from "
+                           f"where the throws put it {_cm(p.estimate_m)}: the data's is used")
+            info.append(f"{who}'s position was measured from the throws, not taken from session.json (they "
+                        f"disagree by {100 * p.difference_m:.1f} cm)")
+        elif p.disagrees:
+            session.append(f"{who}'s declared position {_cm(p.declared_m)} is {100 * p.difference_m:.1f} cm from "
+                           f"where the throws put it {_cm(p.estimate_m)}: the declared one is used; check "
+                           "session.json (the loads move by a few % per cm)")
+            throw.append(f"{who}'s declared position is {100 * p.difference_m:.1f} cm from where the throws put "
+                         "it: loads may be off")
+    return session, throw, info
+
+
 def _with_reasons(q: ThrowQuality, bad: list[str], warn: list[str], info: list[str],
                   unreliable: tuple[str, ...]) -> ThrowQuality:
     """``q`` with more reasons (the bad ones first, as always) and its verdict recomputed."""
@@ -532,8 +617,9 @@ def _with_reasons(q: ThrowQuality, bad: list[str], warn: list[str], info: list[s
 
 
 def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], clipped: dict[str, np.ndarray],
-                   recovery: dict[str, GyroRecovery], mount: "_Mounts | None",
-                   athlete: Athlete, settings: AnalysisSettings, fs: float, mirrored: bool) -> ThrowResult:
+                   recovery: dict[str, GyroRecovery], mount: "_Mounts | None", positions: dict[str, SensorPosition],
+                   position_notes: tuple[list[str], list[str]], athlete: Athlete, settings: AnalysisSettings, fs: float,
+                   mirrored: bool) -> ThrowResult:
     """One throw, in right-arm data (``athlete`` already mirrored for a left arm); outputs mirrored back."""
     pre, post = layout.before[j], layout.after[j]
     margin = int(round(settings.segmentation.window_margin_s * fs))
@@ -543,7 +629,10 @@ def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], c
                                                                     settings)
     kin = _throw_kinematics(ctx, pre, post, i0, i1, settings, R_seg_imu)
     t = kin.t
-    ua, fa = athlete.upper_arm, athlete.forearm
+    mounts = R_seg_imu or {n: ctx[n].alignment.R_seg_imu for n in IMUS}
+    ua, fa = (replace(seg, sensor_position_m=positions[n].in_segment(mounts[n], seg.length_m, n))
+              for n, seg in (("upper_arm", athlete.upper_arm), ("forearm", athlete.forearm)))
+    athlete = replace(athlete, upper_arm=ua, forearm=fa)
     k = (ua.length_m / float(np.linalg.norm(ua.sensor_position_m))) if settings.upper_arm_k_factor else 1.0
     rates = rotation_rates(kin.R_g_um, kin.R_g_fm, kin.omega_g["upper_arm"], kin.omega_g["forearm"], k_factor=k)
     series = (rates.upper_arm_in_ex_dps, rates.elbow_fx_es_dps, rates.forearm_pn_sn_dps)
@@ -556,7 +645,7 @@ def _analyze_throw(layout: SessionLayout, j: int, ctx: dict[str, _ImuContext], c
                     ua.sensor_position_m, fa.sensor_position_m, ua.length_m, fa.length_m, settings.elbow_weight)
     quality = _throw_quality(t, fs, timing, {n: m[i0:i1] for n, m in clipped.items()}, recovery,
                              path.elbow_mismatch_m, kin, settings.quality, residual)
-    quality = _with_reasons(quality, mount_bad, mount_warn, mount_info,
+    quality = _with_reasons(quality, mount_bad, mount_warn + position_notes[0], mount_info + position_notes[1],
                             ("loads", "paths", "elbow_extension", "forearm_pronation", "upper_arm_internal_rotation")
                             if mount_bad else ())
     R_g_um, R_g_fm = kin.R_g_um, kin.R_g_fm
@@ -644,6 +733,54 @@ class PriorAlignment:
         return cls({k: a.R_seg_imu for k, a in result.alignment.items()}, dict(result.magnetic_reference_g_ut))
 
 
+def _hand_forward_m(th: ThrowResult, window_s: float = 0.1) -> float | None:
+    """How far the hand moved toward the target (+Y, global) relative to the shoulder over the ``window_s``
+    before release, m (None: no release found)."""
+    if th.release_s is None:
+        return None
+    i0, i1 = np.searchsorted(th.t_s, [th.release_s - window_s, th.release_s])
+    i1 = min(int(i1), th.t_s.size - 1)
+    d = th.path.p_wrist_g[:, 1] - th.path.p_shoulder_g[:, 1]
+    return float(d[i1] - d[int(i0)])
+
+
+def _direction_check(throws: list[ThrowResult], min_move_m: float = 0.05) -> tuple[list[ThrowResult], str | None]:
+    """The throws' own evidence on which way is forward (issue 11.2): before release the hand moves toward the
+    target, +Y of the frame the alignment trial set up. When most throws that move the hand by ``min_move_m``
+    move it backward, the trial's forward is reversed (X and Y flipped: elbow varus reads as valgus): a session
+    warning, and every throw warns."""
+    moves = [m for m in (_hand_forward_m(th) for th in throws) if m is not None and abs(m) >= min_move_m]
+    backward = sum(m < 0 for m in moves)
+    if not moves or 2 * backward <= len(moves):
+        return throws, None
+    warning = (f"in {backward} of {len(moves)} throws the hand moved away from the target the alignment trial set "
+               "up: its forward is probably backward (elbow varus then reads as valgus, the paths point away from "
+               "the target); repeat the alignment trial raising the straight arm forward to shoulder height")
+    reason = "the alignment trial's forward disagrees with the throw's direction: loads and paths may be reversed"
+    return [replace(th, quality=_with_reasons(th.quality, [], [reason], [], ())) for th in throws], warning
+
+
+def _mirror_position(p: SensorPosition) -> SensorPosition:
+    """A right-arm-data position in the left arm's own segment frame (the sensor's own frame too)."""
+    m = lambda v: None if v is None else mirror_points(v)  # noqa: E731
+    return replace(p, position_m=m(p.position_m), estimate_m=m(p.estimate_m), se_m=p.se_m,
+                   elbow_imu_m=m(p.elbow_imu_m), declared_m=m(p.declared_m))
+
+
+def _accel_biases(rec: ArmRecording, layout: SessionLayout, trim: int, fs: float, settings: AnalysisSettings
+                  ) -> tuple[ArmRecording, dict[str, AccelBias]]:
+    """Each accelerometer's field bias from every still of the layout (module accel_bias), and the recording
+    with it subtracted where the fit is consistent."""
+    out, imus = {}, {}
+    durations = np.array([w.n for w in layout.stills], dtype=float) / fs
+    for name in IMUS:
+        imu = getattr(rec, name)
+        means = np.array([still_mean(imu.acc_mps2, w, trim) for w in layout.stills]).reshape(-1, 3)
+        out[name] = estimate_accel_bias(means, durations, settings.accel_bias)
+        imus[name] = replace(imu, acc_mps2=imu.acc_mps2 - out[name].bias_mps2) if out[name].applied else imu
+    return ArmRecording(imus["upper_arm"], imus["forearm"]), out
+
+
 def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
                     settings: AnalysisSettings = AnalysisSettings(), progress: Progress | None = None,
                     prior: PriorAlignment | None = None, layout: SessionLayout | None = None) -> SessionResult:
@@ -669,6 +806,7 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if layout is None:
         layout = session_layout(rec, settings.segmentation, alignment_optional=prior is not None)
     trim = int(round(settings.still_trim_s * fs))
+    rec, acc_biases = _accel_biases(rec, layout, trim, fs, settings)
     report("aligning sensors to the arm", 0.1)
     warnings: list[str] = []
     if layout.neutral is not None:
@@ -691,7 +829,8 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
         warnings.append("no throws found: a throw starts from at least 1 s standing still and is much faster "
                         "than the moves between postures")
     mount = None
-    if settings.check_mount and layout.neutral is not None and layout.throws:
+    if settings.check_mount and layout.throws and len(layout.stills) >= 2 and \
+            (layout.neutral is not None or all(c.gyro_R_at_still() is not None for c in ctx.values())):
         report("checking the sensors' mounts", 0.15)
         mount = _mount_check(ctx, layout, rec.t_s, clipped, settings)
         for sl in mount.check.slips:
@@ -699,10 +838,17 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
             warnings.append(f"{who} turned on the arm by {sl.angle_deg:.0f}° between {sl.between_s[0]:.1f} s and "
                             f"{sl.between_s[1]:.1f} s (a strap or sleeve that slipped): the throws after it were "
                             "re-aligned from the data")
+    positions = _sensor_positions(mount, body, settings)
+    session_notes, *throw_notes = _position_notes(positions)
+    warnings.extend(session_notes)
     throws = []
     for j in range(len(layout.throws)):
         report(f"throw {j + 1} of {len(layout.throws)}", 0.2 + 0.8 * j / len(layout.throws))
-        throws.append(_analyze_throw(layout, j, ctx, clipped, recovery, mount, body, settings, fs, mirrored))
+        throws.append(_analyze_throw(layout, j, ctx, clipped, recovery, mount, positions, tuple(throw_notes), body, settings,
+                                     fs, mirrored))
+    throws, reversed_warning = _direction_check(throws)
+    if reversed_warning:
+        warnings.append(reversed_warning)
     report("done", 1.0)
     t = recording.t_s
     alignment = {k: c.alignment for k, c in ctx.items()}
@@ -713,8 +859,10 @@ def analyze_session(recording: ArmRecording, athlete: Athlete = Athlete(),
     if mirrored:  # report in the athlete's own (physical) frames
         alignment = {k: replace(a, R_seg_imu=mirror_rotation(a.R_seg_imu)) for k, a in alignment.items()}
         mag_refs = {k: None if m is None else mirror_points(m) for k, m in mag_refs.items()}
+        positions = {k: _mirror_position(p) for k, p in positions.items()}
+        acc_biases = {k: replace(b, bias_mps2=mirror_points(b.bias_mps2)) for k, b in acc_biases.items()}
     return SessionResult(
         sample_rate_hz=fs, handedness=athlete.handedness, alignment=alignment, alignment_source=source,
         magnetic_reference_g_ut=mag_refs,
         still_windows_s=tuple((float(t[w.i0]), float(t[w.i1 - 1])) for w in layout.stills),
-        throws=tuple(throws), warnings=tuple(warnings))
+        throws=tuple(throws), warnings=tuple(warnings), sensor_positions=positions, accel_bias=acc_biases)

@@ -39,7 +39,7 @@ class QualitySettings:
     max_gap_in_acceleration_s: float = 0.005
     gyro_range_dps: float | None = None      # the declared range; None: found from the data (clipping.py)
     acc_range_g: float | None = None
-    elbow_residual_warn: float = 0.15
+    elbow_residual_warn: float = 0.12
     elbow_residual_bad: float = 0.40
     elbow_residual_band_hz: float = 20.0
 

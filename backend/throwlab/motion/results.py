@@ -6,10 +6,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .accel_bias import AccelBias
 from .alignment import Alignment
 from .chain_timing import Lobe
 from .dynamics import JointLoads
 from .rotations import RotationRates
+from .sensor_position import SensorPosition
 from .trajectory import ArmPath
 
 TIMING_KEYS = ("upper_arm_internal_rotation", "elbow_extension", "forearm_pronation")
@@ -82,3 +84,5 @@ class SessionResult:
     still_windows_s: tuple[tuple[float, float], ...]
     throws: tuple[ThrowResult, ...]
     warnings: tuple[str, ...]
+    sensor_positions: dict[str, SensorPosition] | None = None   # per IMU, physical frames (None: not computed)
+    accel_bias: dict[str, AccelBias] | None = None   # per IMU, the field estimate (sensor frame; None: not computed)

@@ -297,6 +297,8 @@ class SimulationSettings:
     independent_drops: bool = False       # each sensor loses its own samples (two radios): files differ in rows
     intensity: float = 1.0                # speed of the fast moves (see build_script); 1.4 ≈ a professional
     first_rep_backward: bool = False      # the alignment trial starts with a backward swing of the arm
+    sensor_placement: str = "skin"        # "skin": fixed skin points; "wrist": forearm IMU at the wrist (the
+                                          # seed's); "random": anywhere around and along each segment
     mag_disturbance: "MagneticDisturbance | None" = None
     strap_slip: "StrapSlip | None" = None
 
@@ -419,14 +421,29 @@ def _dropped_rows(n: int, plans: list[ThrowPlan], settings: SimulationSettings,
     return drop
 
 
-def random_athlete(rng: np.random.Generator, handedness: str) -> Athlete:
-    """A plausible adult thrower with IMUs off the segment axes (on the skin)."""
+def _skin_point(rng: np.random.Generator, length_m: float, along: tuple[float, float],
+                radius_m: tuple[float, float]) -> np.ndarray:
+    """(3,) a point on the skin of a segment: a fraction ``along`` of its length from the proximal joint, at a
+    radius and an angle around the axis drawn uniformly."""
+    a, r, phi = rng.uniform(*along), rng.uniform(*radius_m), rng.uniform(0.0, 2.0 * np.pi)
+    return np.array([r * np.cos(phi), r * np.sin(phi), -a * length_m])
+
+
+def random_athlete(rng: np.random.Generator, handedness: str, placement: str = "skin") -> Athlete:
+    """A plausible adult thrower with IMUs off the segment axes (on the skin): at fixed skin points, the
+    forearm's at the wrist's back ("wrist"), or anywhere around and along each segment ("random")."""
     body = float(rng.uniform(65, 100))
     la, lf = float(rng.uniform(0.27, 0.33)), float(rng.uniform(0.24, 0.29))
-    ua = segment_params(body, UPPER_ARM_DEFAULTS, length_m=la,
-                        sensor_position_m=np.array([0.045, 0.01, -0.55 * la]))
-    fa = segment_params(body, FOREARM_DEFAULTS, length_m=lf,
-                        sensor_position_m=np.array([0.0, 0.035, -0.6 * lf]))
+    p_ua, p_fa = np.array([0.045, 0.01, -0.55 * la]), np.array([0.0, 0.035, -0.6 * lf])
+    if placement == "wrist":
+        p_fa = np.array([0.0, -0.025, -0.92 * lf])
+    elif placement == "random":
+        p_ua = _skin_point(rng, la, (0.35, 0.75), (0.035, 0.05))
+        p_fa = _skin_point(rng, lf, (0.35, 0.95), (0.025, 0.04))
+    elif placement != "skin":
+        raise ValueError(f"sensor_placement {placement!r}: choose skin, wrist or random")
+    ua = segment_params(body, UPPER_ARM_DEFAULTS, length_m=la, sensor_position_m=p_ua)
+    fa = segment_params(body, FOREARM_DEFAULTS, length_m=lf, sensor_position_m=p_fa)
     if handedness == "left":  # the left arm's skin point, mirrored into its own segment frame
         ua = replace(ua, sensor_position_m=ua.sensor_position_m * [-1, 1, 1])
         fa = replace(fa, sensor_position_m=fa.sensor_position_m * [-1, 1, 1])
@@ -504,7 +521,7 @@ def _truth_throw(index, plan, script, athlete, settings, t_s) -> dict:
 def simulate_session(settings: SimulationSettings = SimulationSettings()) -> SimulatedSession:
     """Simulate a whole session: recording, athlete and exact truth (see module docstring)."""
     rng = np.random.default_rng(settings.seed)
-    athlete = random_athlete(rng, settings.handedness)
+    athlete = random_athlete(rng, settings.handedness, settings.sensor_placement)
     script, plans, duration, _ = build_script(settings.n_throws, rng, settings.intensity, settings.first_rep_backward)
     t_s = np.arange(int(round(duration * settings.fs_hz))) / settings.fs_hz
     k = arm_kinematics(script, t_s, athlete)
