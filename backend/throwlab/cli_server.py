@@ -67,7 +67,9 @@ def _run(settings, host: str, port: int, log_level: str) -> int:
         return _fail(str(exc))
     except OSError as exc:
         return _fail(f"cannot prepare the data folder {settings.data_path}: {exc}")
-    uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level, workers=1)
+    proxies = settings.forwarded_allow_ips.strip()  # X-Forwarded-For only from these (none by default)
+    uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level, workers=1,
+                proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None)
     return 0
 
 
@@ -93,9 +95,12 @@ def cmd_demo(args: argparse.Namespace) -> int:
     if args.dir is not None and Path(args.dir).exists() and any(Path(args.dir).iterdir()):
         return _fail(f"{args.dir} is not empty; the demo starts from a fresh database in a new or empty folder")
     folder = Path(args.dir) if args.dir else Path(tempfile.mkdtemp(prefix="throwlab-demo-"))
+    from .services.passwords import password_problem
+
     password = args.password or secrets.token_urlsafe(9)
-    if len(password) < 8:
-        return _fail("--password needs at least 8 characters")
+    problem = password_problem(password, "admin@demo", "Demo Admin")
+    if problem:
+        return _fail(f"--password: {problem}")
     try:
         problem = _port_free(args.host, args.port)
         if problem:

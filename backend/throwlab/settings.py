@@ -21,11 +21,29 @@ variable                        meaning (default)
 ``THROWLAB_JOB_LEASE_S``        a running job's lease (30 s), renewed every lease/4 by the server; a job whose
                                 lease ran out (its server died) is queued again
 ``THROWLAB_JOB_MAX_ATTEMPTS``   interrupted runs before a job is failed for good (3)
+``THROWLAB_RAW_GC_INTERVAL_S``  how often raw files no session refers to are collected, s (3600; also at start)
+``THROWLAB_RAW_GC_GRACE_S``     the age a file no session refers to must have before it is collected, s (3600):
+                                longer than any upload or live session's end takes between writing its files
+                                and committing them
 ``THROWLAB_SESSION_HOURS``      browser login lifetime (336 = 14 days)
 ``THROWLAB_COOKIE_SECURE``      mark cookies ``Secure`` (false; set it behind HTTPS)
-``THROWLAB_LOGIN_MAX_FAILURES`` failed logins per account within the window before further attempts get 429
-                                (10; five times as many per client address)
-``THROWLAB_LOGIN_WINDOW_S``     that window, s (900)
+``THROWLAB_LOGIN_MAX_FAILURES`` wrong passwords (logins and password changes) per account and client address
+                                before each further one makes the next try wait (5): 1 s, 2 s, 4 s, … up to
+                                ``THROWLAB_LOGIN_MAX_DELAY_S``; tries during the wait get 429 + ``Retry-After``
+``THROWLAB_LOGIN_DELAY_S``      the first wait, s (1); each further wrong password doubles it
+``THROWLAB_LOGIN_MAX_DELAY_S``  the longest wait, s (900: the owner is slowed, never locked out)
+``THROWLAB_LOGIN_ADDRESS_FAILURES``  wrong passwords from one client address, any accounts, before its tries
+                                wait in the same way (100: several people may share one address)
+``THROWLAB_LOGIN_WINDOW_S``     a count is forgotten this long after its last wrong password, s (3600)
+``THROWLAB_FORWARDED_ALLOW_IPS`` the reverse proxies whose ``X-Forwarded-For`` / ``X-Forwarded-Proto`` are
+                                believed, comma-separated addresses or networks (empty: none, the TCP peer is
+                                the client — the default, so nobody can pick their own address for the login
+                                throttle). ``throwlab serve`` hands it to uvicorn; when running uvicorn
+                                yourself, give it ``--forwarded-allow-ips`` the same way (uvicorn's own
+                                default trusts 127.0.0.1)
+``THROWLAB_TOKEN_DAYS``         lifetime of a new bearer token when its request names none, days (90)
+``THROWLAB_TOKEN_MAX_DAYS``     the longest lifetime a token may ask for, days (365; at most 3650); tokens never
+                                live for ever. A password change or reset revokes all of the user's tokens
 ``THROWLAB_ADMIN_EMAIL``        the first admin, created when the database has no users (``admin@localhost``)
 ``THROWLAB_ADMIN_PASSWORD``     their password; when unset, one is generated and printed once at that start
 ``THROWLAB_FRONTEND_DIR``       static dashboard served at ``/`` (the repository's ``frontend/`` if it has an
@@ -49,10 +67,12 @@ import os
 import secrets
 from pathlib import Path
 
-from pydantic import Field, SecretStr
+from pydantic import Field, SecretStr, model_validator
 from pydantic_settings import BaseSettings, SettingsConfigDict
 
 SECRET_KEY_FILE = "secret_key"
+#: The longest lifetime a bearer token can have, whatever the settings say (days: ten years).
+TOKEN_DAYS_LIMIT = 3650.0
 
 
 def _default_workers() -> int:
@@ -75,10 +95,18 @@ class ServerSettings(BaseSettings):
     workers: int = Field(default_factory=_default_workers, ge=1, le=64)
     job_lease_s: float = Field(30.0, gt=0.5)
     job_max_attempts: int = Field(3, ge=1)
+    raw_gc_interval_s: float = Field(3600.0, gt=0)
+    raw_gc_grace_s: float = Field(3600.0, ge=1.0)
     session_hours: float = Field(24.0 * 14, gt=0)
     cookie_secure: bool = False
-    login_max_failures: int = Field(10, ge=1)
-    login_window_s: float = Field(900.0, gt=0)
+    login_max_failures: int = Field(5, ge=1)
+    login_delay_s: float = Field(1.0, gt=0, le=3600)
+    login_max_delay_s: float = Field(900.0, gt=0, le=86400)
+    login_address_failures: int = Field(100, ge=1)
+    login_window_s: float = Field(3600.0, gt=0)
+    forwarded_allow_ips: str = ""
+    token_days: float = Field(90.0, gt=0, le=TOKEN_DAYS_LIMIT)
+    token_max_days: float = Field(365.0, gt=0, le=TOKEN_DAYS_LIMIT)
     admin_email: str = "admin@localhost"
     admin_password: SecretStr | None = None
     frontend_dir: Path | None = None
@@ -87,6 +115,13 @@ class ServerSettings(BaseSettings):
     live_serial_ports: str = ("/dev/ttyUSB*,/dev/ttyACM*,/dev/ttyS*,/dev/ttyAMA*,/dev/rfcomm*,/dev/serial/by-id/*,"
                               "/dev/serial/by-path/*")
     test_worker_stage_delay_s: float = Field(0.0, ge=0)
+
+    @model_validator(mode="after")
+    def _token_days_within_the_maximum(self) -> "ServerSettings":
+        if self.token_days > self.token_max_days:
+            raise ValueError(f"THROWLAB_TOKEN_DAYS ({self.token_days:g}) is longer than THROWLAB_TOKEN_MAX_DAYS "
+                             f"({self.token_max_days:g})")
+        return self
 
     @property
     def data_path(self) -> Path:
@@ -106,6 +141,15 @@ class ServerSettings(BaseSettings):
         return tuple(p.strip() for p in self.live_serial_ports.split(",") if p.strip())
 
     @property
+    def login_throttle(self):
+        """The login throttle's settings (:class:`throwlab.services.login_throttle.ThrottleSettings`)."""
+        from throwlab.services.login_throttle import ThrottleSettings
+
+        return ThrottleSettings(free_failures=self.login_max_failures, base_delay_s=self.login_delay_s,
+                                max_delay_s=self.login_max_delay_s, forget_s=self.login_window_s,
+                                address_free_failures=self.login_address_failures)
+
+    @property
     def max_upload_bytes(self) -> int:
         return int(self.max_upload_mb * 1024 * 1024)
 
@@ -121,10 +165,15 @@ class ServerSettings(BaseSettings):
     def prepare(self) -> "ServerSettings":
         """Create the data folder and the database's folder; return settings with a secret key.
 
-        The key is ``THROWLAB_SECRET_KEY`` if set, else read from ``<data dir>/secret_key``, else generated
-        there (created with mode 0600, never overwritten)."""
-        self.data_path.mkdir(parents=True, exist_ok=True)
-        self.db.parent.mkdir(parents=True, exist_ok=True)
+        The data folder is made mode 0700 whatever the umask (and so is the database's folder if it is created
+        here; an existing one is the administrator's). The key is ``THROWLAB_SECRET_KEY`` if set, else read
+        from ``<data dir>/secret_key``, else generated there (created with mode 0600, never overwritten; an
+        existing one made 0600)."""
+        from throwlab.store.lock import make_private_dir, make_private_file
+
+        make_private_dir(self.data_path)
+        if not self.db.parent.exists():
+            make_private_dir(self.db.parent)
         if self.secret_key is not None and self.secret_key.get_secret_value():
             return self
         path = self.data_path / SECRET_KEY_FILE
@@ -136,6 +185,7 @@ class ServerSettings(BaseSettings):
             else:
                 with os.fdopen(fd, "w") as f:
                     f.write(secrets.token_urlsafe(48) + "\n")
+        make_private_file(path)
         key = path.read_text().strip()
         if not key:
             raise RuntimeError(f"{path} is empty; delete it to generate a new secret key")

@@ -219,7 +219,7 @@ def test_a_coach_watches_throws_and_the_moving_arm_arrive_live(browser, server, 
         (shots / "live_3d_moving.png").write_bytes(after)
 
         # the throws appear without a reload, in the session page's format
-        page.wait_for_function("document.querySelectorAll('#throws tbody tr.link').length >= 2", timeout=120000)
+        page.wait_for_function("() => document.querySelectorAll('#throws tbody tr.link').length >= 2", timeout=120000)
         assert page.evaluate("window.__same_page === true")
         rows = page.locator("#throws tbody tr.link")
         assert rows.count() == 2
@@ -242,7 +242,7 @@ def test_a_coach_watches_throws_and_the_moving_arm_arrive_live(browser, server, 
         assert any(m["type"] == "throw" for m in device.messages)
 
         # the stream's counts, as a coach reads them
-        page.wait_for_function("document.querySelector('#n-throws').textContent.trim() === '2'", timeout=30000)
+        page.wait_for_function("() => document.querySelector('#n-throws').textContent.trim() === '2'", timeout=30000)
         samples = page.inner_text("#n-samples")
         assert re.fullmatch(r"[1-9]\d* / [1-9]\d*", samples.strip()), samples
         assert page.inner_text("#n-malformed").strip() == "0" and page.inner_text("#n-lost").strip() == "0"

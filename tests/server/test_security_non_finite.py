@@ -154,8 +154,8 @@ def test_a_non_finite_analysis_fails_its_job_naming_where(tmp_path, monkeypatch,
 
     real = results_json.session_to_dict
 
-    def with_nan(res):
-        doc = real(res)
+    def with_nan(res, *args):
+        doc = real(res, *args)
         doc["throws"][0]["kinetics"]["peaks"]["elbow_varus_torque_nm"]["value"] = float("nan")
         return doc
 

@@ -7,6 +7,7 @@ cookie (browsers) — for which unsafe methods also need ``X-CSRF-Token`` (see :
 
 from __future__ import annotations
 
+import threading
 import time
 from datetime import datetime, timezone
 from typing import Annotated, Callable
@@ -20,6 +21,7 @@ from throwlab.jobs.queue import SQLiteJobQueue
 from throwlab.jobs.runner import JobRunner
 from throwlab.services import auth
 from throwlab.services.errors import Forbidden, Unauthorized
+from throwlab.services.login_throttle import LoginThrottle
 from throwlab.services.scope import Scope, User
 from throwlab.settings import ServerSettings
 from throwlab.store.db import Database
@@ -54,11 +56,35 @@ def get_raw(request: Request) -> RawStore:
     return request.app.state.raw
 
 
+_THROTTLE_LOCK = threading.Lock()
+
+
+def get_login_throttle(request: Request) -> LoginThrottle:
+    """The app's password-guessing throttle (``app.state.password_throttle``), made from the settings on
+    first use."""
+    state = request.app.state
+    throttle = getattr(state, "password_throttle", None)
+    if throttle is None:
+        with _THROTTLE_LOCK:
+            throttle = getattr(state, "password_throttle", None)
+            if throttle is None:
+                throttle = state.password_throttle = LoginThrottle.from_settings(state.settings.login_throttle)
+    return throttle
+
+
+def client_address(request: Request) -> str | None:
+    """The client's address as the server sees it: the TCP peer, or — only when that peer is one of
+    ``THROWLAB_FORWARDED_ALLOW_IPS`` — what it put in ``X-Forwarded-For`` (uvicorn's proxy headers)."""
+    return request.client.host if request.client else None
+
+
 DbDep = Annotated[Database, Depends(get_db)]
 SettingsDep = Annotated[ServerSettings, Depends(get_settings)]
 RunnerDep = Annotated[JobRunner, Depends(get_runner)]
 QueueDep = Annotated[SQLiteJobQueue, Depends(get_queue)]
 RawDep = Annotated[RawStore, Depends(get_raw)]
+ThrottleDep = Annotated[LoginThrottle, Depends(get_login_throttle)]
+ClientDep = Annotated[str | None, Depends(client_address)]
 
 
 def _bearer(headers) -> str | None:

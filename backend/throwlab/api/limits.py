@@ -140,10 +140,9 @@ class StrictJsonBody:
             body += messages[-1].get("body", b"")
             token = non_finite_token(bytes(body))
             if token is not None:
-                answer = json.dumps({"detail": [{
-                    "type": "json_invalid", "loc": ["body"], "input": {},
-                    "msg": f"{token} is not a JSON number (JSON has no NaN or infinity): send a finite number "
-                           f"or null", "ctx": {"error": f"{token} is not a JSON number"}}]}).encode()
+                msg = f"{token} is not a JSON number (JSON has no NaN or infinity): send a finite number or null"
+                answer = json.dumps({"detail": msg, "errors": [  # the API's one error shape (api/errors.py)
+                    {"type": "json_invalid", "loc": ["body"], "msg": msg}]}).encode()
                 await send({"type": "http.response.start", "status": 422,
                             "headers": [(b"content-type", b"application/json"),
                                         (b"content-length", str(len(answer)).encode())]})

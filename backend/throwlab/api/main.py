@@ -3,8 +3,10 @@
 Start-up (the lifespan): create the data folder, take its server lock, apply the migrations, create the first
 admin if there are no users, open the store, start the job runner (worker processes, dispatcher) — which
 first requeues jobs a dead server left running — and the live hub (``app.state.live``: live sessions'
-streams, :mod:`throwlab.api.live_hub`). Shut-down reverses it: live streams are written and closed (the sessions
-stay live and resume later), running jobs go back to the queue.
+streams, :mod:`throwlab.api.live_hub`); it also clears upload staging left by a crash, keeps a small disk
+reserve (given back when the disk fills, so a failure can still be recorded) and runs the raw-file collector
+periodically (docs/architecture.md). Shut-down reverses it: live streams are written and closed (the sessions
+stay live and resume later), running jobs go back to the queue without an attempt counted.
 
 Once started, the objects made so far (modules, the app, settings) are frozen out of the garbage collector
 (``gc.freeze``): a full collection — which the ~1 MB of lists of a 1 kHz throw's result readily triggers — then
@@ -23,16 +25,15 @@ import sys
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import FastAPI, Request
-from fastapi.responses import JSONResponse, RedirectResponse
+from fastapi import FastAPI
+from fastapi.responses import RedirectResponse
 
 import throwlab
 from throwlab.jobs.queue import SQLiteJobQueue
 from throwlab.jobs.runner import JobRunner
 from throwlab.api.live_hub import HubSettings, LiveHub
 from throwlab.services import users as users_svc
-from throwlab.services.errors import ServiceError
-from throwlab.services.login_throttle import LoginThrottle
+from throwlab.services.errors import Invalid
 from throwlab.services.results import store_job_results
 from throwlab.services.sessions import analysis_inputs
 from throwlab.settings import ServerSettings
@@ -41,6 +42,8 @@ from throwlab.store.lock import ServerLock
 from throwlab.store.migrate import migrate
 from throwlab.store.raw import LocalRawStore
 
+from . import errors as api_errors
+from .headers import SecurityHeaders, add_offline_docs
 from .limits import BodySizeLimit, StrictJsonBody
 from .routes import athletes, auth, dashboard, flags, jobs, live, live_view, sensors, sessions, teams, throws, users
 
@@ -63,7 +66,11 @@ def ensure_first_admin(db: Database, settings: ServerSettings) -> str | None:
             return None
         given = settings.admin_password.get_secret_value() if settings.admin_password else None
         password = given or secrets.token_urlsafe(12)
-        users_svc.create_user_unchecked(w, settings.admin_email, "Administrator", "admin", password)
+        try:
+            users_svc.create_user_unchecked(w, settings.admin_email, "Administrator", "admin", password)
+        except Invalid as exc:
+            raise RuntimeError(f"cannot create the first admin {settings.admin_email}: {exc.detail} "
+                               f"(THROWLAB_ADMIN_EMAIL / THROWLAB_ADMIN_PASSWORD)") from None
     return None if given else password
 
 
@@ -73,6 +80,12 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI):
+        import asyncio
+
+        from throwlab.services import sessions as sessions_svc
+        from throwlab.store.db import DiskReserve
+        from throwlab.store.lock import make_private_dir
+
         s = settings.prepare()
         lock = ServerLock(s.data_path).acquire()
         try:
@@ -89,19 +102,26 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                 print(f"throwlab: created the first admin: {s.admin_email} / {generated} (change it under "
                       f"/api/v1/users/me/password)", file=sys.stderr, flush=True)
             raw = LocalRawStore(s.data_path / "raw")
+            # what crashes left (upload staging folders, unreferenced files), before anything new comes in
+            await asyncio.to_thread(sessions_svc.collect_raw_garbage, db, raw, s.raw_gc_grace_s, True)
+            make_private_dir(s.live_path)
+            reserve = DiskReserve.beside(s.db, s.data_path)  # given back by the runner when the disk is full
+            if reserve is not None:
+                await asyncio.to_thread(reserve.ensure)
             queue = SQLiteJobQueue(db, max_attempts=s.job_max_attempts)
             runner = JobRunner(queue, raw.config, workers=s.workers, lease_s=s.job_lease_s,
                                store_results=store_job_results,
                                load_inputs=lambda job: analysis_inputs(db, job.session_id),
-                               stage_delay_s=s.test_worker_stage_delay_s)
+                               stage_delay_s=s.test_worker_stage_delay_s, reserve=reserve)
             app.state.settings, app.state.db, app.state.raw = s, db, raw
             app.state.queue, app.state.runner = queue, runner
-            app.state.login_throttle = LoginThrottle(s.login_max_failures, s.login_window_s)
             hub = LiveHub(db, raw, runner, s.data_path, s.live_path,
                           HubSettings(max_pending_bytes=int(s.live_buffer_mb * 1024 * 1024),
                                       serial_ports=s.live_serial_patterns))
             app.state.live = hub
             await runner.start()
+            raw_gc = asyncio.create_task(sessions_svc.raw_garbage_loop(db, raw, s.raw_gc_grace_s,
+                                                                        s.raw_gc_interval_s), name="throwlab-raw-gc")
             try:
                 await hub.start()
                 gc.collect()
@@ -114,12 +134,14 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                         await views.close()
                     await hub.stop()
             finally:
+                raw_gc.cancel()
+                await asyncio.gather(raw_gc, return_exceptions=True)
                 await runner.stop()
                 db.close()
         finally:
             lock.release()
 
-    app = FastAPI(title="throwlab", version=throwlab.__version__, lifespan=lifespan,
+    app = FastAPI(title="throwlab", version=throwlab.__version__, lifespan=lifespan, docs_url=None, redoc_url=None,
                   description="Self-hosted analysis of overhead throws from two IMUs: upload sessions, follow "
                               "their analysis jobs, list and filter throws, flag them. Log in with "
                               "`POST /api/v1/auth/login` (cookie + CSRF token) or use a bearer token "
@@ -127,11 +149,8 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
                   openapi_tags=[{"name": "live", "description": live.WEBSOCKET_DOC}])
     app.add_middleware(StrictJsonBody, max_bytes=settings.max_upload_bytes)  # inside the size limit
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_upload_bytes)
-
-    @app.exception_handler(ServiceError)
-    async def service_error(request: Request, exc: ServiceError) -> JSONResponse:
-        headers = {"WWW-Authenticate": "Bearer"} if exc.status_code == 401 else getattr(exc, "headers", None)
-        return JSONResponse({"detail": exc.detail, **exc.extra}, status_code=exc.status_code, headers=headers)
+    app.add_middleware(SecurityHeaders, hsts=settings.cookie_secure)  # outermost: on every answer, 413s too
+    api_errors.install(app)  # one error shape (docs/api_errors.md), declared in the OpenAPI document
 
     for module in (auth, users, teams, athletes, sensors, sessions, jobs, throws, flags, dashboard):
         app.include_router(module.router, prefix=API_PREFIX)
@@ -144,6 +163,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
         """No login needed: the server is up (and which version)."""
         return {"status": "ok", "version": throwlab.__version__}
 
+    add_offline_docs(app)  # /docs and /redoc from the fastapi-offline package: no CDN
     front = _frontend_dir(settings)
     if front is not None:
         from fastapi.staticfiles import StaticFiles

@@ -8,9 +8,13 @@ from datetime import date, datetime
 from typing import Annotated, Any, Generic, Literal, TypeVar
 
 import annotated_types
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, BeforeValidator, ConfigDict, Field, StrictBool
 
 from throwlab.jobs.metrics import METRIC_COLUMNS
+from throwlab.services.passwords import MAX_CHARS as MAX_PASSWORD_CHARS
+from throwlab.services.passwords import MAX_LOGIN_CHARS
+from throwlab.services.passwords import MIN_CHARS as MIN_PASSWORD_CHARS
+from throwlab.settings import TOKEN_DAYS_LIMIT
 
 Role = Literal["admin", "coach", "staff", "player"]
 Handedness = Literal["right", "left"]
@@ -23,6 +27,17 @@ MAX_PAGE = 500
 #: document publishes as ``maximum``.)
 SAFE_INT_MAX = 2**53 - 1
 SafeInt = Annotated[int, annotated_types.Interval(ge=-SAFE_INT_MAX, le=SAFE_INT_MAX)]
+
+
+def _iso_date(value: Any) -> Any:
+    if isinstance(value, date) or (isinstance(value, str) and len(value) == 10 and value[4] == value[7] == "-"):
+        return value
+    raise ValueError("a date is written YYYY-MM-DD")
+
+
+#: A calendar date as the OpenAPI document declares it (``format: date``): ``YYYY-MM-DD`` only — not a number
+#: (pydantic's lax mode read ``0`` as 1970-01-01, which the fuzzer's negative_data_rejection flagged).
+IsoDate = Annotated[date, BeforeValidator(_iso_date)]
 
 
 class Page(BaseModel, Generic[T]):
@@ -42,8 +57,8 @@ def _row(row: Any) -> dict:
 
 
 class LoginRequest(BaseModel):
-    email: str
-    password: str
+    email: str = Field(max_length=320)
+    password: str = Field(max_length=MAX_LOGIN_CHARS)
 
 
 class UserPublic(BaseModel):
@@ -63,16 +78,23 @@ class LoginResponse(BaseModel):
 
 class TokenCreate(BaseModel):
     name: str = Field(min_length=1, max_length=100)
-    expires_days: float | None = Field(None, gt=0, description="none: the token does not expire")
+    expires_days: float | None = Field(None, gt=0, le=TOKEN_DAYS_LIMIT, allow_inf_nan=False,
+                                       description="the token's lifetime in days; null or absent: the server's "
+                                                   "default (THROWLAB_TOKEN_DAYS, 90). At most "
+                                                   "THROWLAB_TOKEN_MAX_DAYS (365; never more than 3650): "
+                                                   "every token expires")
 
 
 class TokenPublic(BaseModel):
     id: int
     name: str
     created_at: str
-    expires_epoch: float | None
+    expires_epoch: float | None = Field(description="when it stops working, Unix time (s); null only for a token "
+                                                    "from before expiry existed")
     last_used_at: str | None
     revoked_at: str | None
+    revoked_reason: Literal["revoked", "password changed", "password reset", "deactivated"] | None = Field(
+        description="why it stopped working before its expiry")
 
     @classmethod
     def of(cls, row: Any) -> "TokenPublic":
@@ -86,23 +108,28 @@ class TokenCreated(TokenPublic):
 # ------------------------------------------------------------------------------------------------ users
 
 
+_NEW_PASSWORD = (f"{MIN_PASSWORD_CHARS} to {MAX_PASSWORD_CHARS} characters, not a common password, not the "
+                 f"account's email or name (docs/api_errors.md)")
+
+
 class UserCreate(BaseModel):
-    email: str
-    name: str = ""
+    email: str = Field(max_length=320)
+    name: str = Field("", max_length=200)
     role: Role
-    password: str
+    password: str = Field(max_length=MAX_PASSWORD_CHARS, description=_NEW_PASSWORD)
 
 
 class UserUpdate(BaseModel):
-    name: str | None = None
+    name: str | None = Field(None, max_length=200)
     role: Role | None = None
     active: bool | None = None
-    password: str | None = None
+    password: str | None = Field(None, max_length=MAX_PASSWORD_CHARS,
+                                 description=_NEW_PASSWORD + "; revokes the user's tokens and logins")
 
 
 class PasswordChange(BaseModel):
-    current_password: str
-    new_password: str
+    current_password: str = Field(max_length=MAX_LOGIN_CHARS)
+    new_password: str = Field(max_length=MAX_PASSWORD_CHARS, description=_NEW_PASSWORD)
 
 
 # ------------------------------------------------------------------------------------------------ teams
@@ -142,8 +169,16 @@ class TeamPublic(FlagRules):
 # --------------------------------------------------------------------------------------------- athletes
 
 
+Sex = Literal["male", "female", "unspecified"]
+BodyTable = Literal["de_leva_1996", "dempster_winter", "seed_table8"]
+_HEIGHT = "body height, m (1.0–2.5; null: not measured, the body table's sample stature is assumed)"
+_SEX = "the body table's sex (unspecified: the mean of its male and female values)"
+_TABLE = ("the published body table the missing segment values are estimated from: de_leva_1996 (de Leva 1996, "
+          "the default), dempster_winter (Dempster via Winter) or seed_table8")
+
+
 class SegmentBody(BaseModel):
-    """One segment in session.json's units (all optional; missing values follow from the body mass)."""
+    """One segment in session.json's units (all optional; missing values are estimated from the body table)."""
 
     model_config = ConfigDict(extra="forbid")
     length_m: float | None = None
@@ -158,12 +193,16 @@ class AthleteCreate(BaseModel):
     name: str = Field(min_length=1, max_length=200)
     handedness: Handedness = "right"
     body_mass_kg: float | None = None
+    height_m: float | None = Field(None, description=_HEIGHT)
+    sex: Sex | None = Field(None, description=_SEX)
+    body_table: BodyTable | None = Field(None, description=_TABLE)
     upper_arm: SegmentBody | None = None
     forearm: SegmentBody | None = None
     user_id: SafeInt | None = Field(None, description="the linked player account (admin only)")
 
     def body(self) -> dict:
-        out: dict = {"handedness": self.handedness, "body_mass_kg": self.body_mass_kg}
+        out: dict = {"handedness": self.handedness, "body_mass_kg": self.body_mass_kg, "height_m": self.height_m,
+                     "sex": self.sex, "body_table": self.body_table}
         for seg in ("upper_arm", "forearm"):
             v = getattr(self, seg)
             if v is not None:
@@ -176,6 +215,9 @@ class AthleteUpdate(BaseModel):
     team_id: SafeInt | None = None
     handedness: Handedness | None = None
     body_mass_kg: float | None = None
+    height_m: float | None = Field(None, description=_HEIGHT + "; null clears a measured height")
+    sex: Sex | None = Field(None, description=_SEX + "; null: unspecified")
+    body_table: BodyTable | None = Field(None, description=_TABLE + "; null: the default")
     upper_arm: SegmentBody | None = None
     forearm: SegmentBody | None = None
     user_id: SafeInt | None = None
@@ -188,6 +230,9 @@ class AthleteUpdate(BaseModel):
         body: dict = {}
         for k in ("handedness", "body_mass_kg"):
             if k in sent and getattr(self, k) is not None:
+                body[k] = getattr(self, k)
+        for k in ("height_m", "sex", "body_table"):  # null: back to the estimate / the default
+            if k in sent:
                 body[k] = getattr(self, k)
         for seg in ("upper_arm", "forearm"):
             if seg in sent and getattr(self, seg) is not None:
@@ -204,7 +249,10 @@ class AthletePublic(BaseModel):
     name: str
     handedness: Handedness
     body_mass_kg: float
-    body: dict = Field(description="session.json's \"athlete\" object with every value explicit")
+    height_m: float | None = Field(description="the measured height, m (null: not measured)")
+    sex: Literal["male", "female"] | None = Field(description="null: unspecified")
+    body: dict = Field(description="session.json's \"athlete\" object with every value explicit; \"estimated\" "
+                                   "lists the values estimated from the body table (\"body_table\")")
     created_at: str
 
     @classmethod
@@ -251,7 +299,7 @@ class CalibrationPublic(BaseModel):
 
 class SetupCreate(BaseModel):
     athlete_id: SafeInt
-    date: date
+    date: IsoDate
     upper_arm_sensor_id: SafeInt | None = None
     forearm_sensor_id: SafeInt | None = None
     placement: dict = Field(default_factory=dict, description="free-form: where and how the sensors sat")
@@ -357,8 +405,8 @@ class ThrowQuery(BaseModel):
     athlete_id: list[SafeInt] = Field(default_factory=list, description="repeat for several athletes")
     team_id: SafeInt | None = None
     session_id: SafeInt | None = None
-    date_from: date | None = Field(None, description="recorded on or after (UTC date)")
-    date_to: date | None = Field(None, description="recorded on or before (UTC date)")
+    date_from: IsoDate | None = Field(None, description="recorded on or after (UTC date)")
+    date_to: IsoDate | None = Field(None, description="recorded on or before (UTC date)")
     quality: list[Literal["ok", "warn", "bad"]] = Field(default_factory=list)
     flagged: bool | None = Field(None, description="true: only throws with an open flag; false: only without")
     min_peak_elbow_varus_torque_nm: float | None = None
@@ -454,12 +502,30 @@ class FlagCreate(BaseModel):
 
 
 class FlagUpdate(BaseModel):
-    resolved: bool
+    resolved: StrictBool
     note: str | None = Field(None, max_length=2000)
 
 
 class Message(BaseModel):
     detail: str
+
+
+class FieldError(BaseModel):
+    """One problem with one field of a request (a 422's ``errors``)."""
+
+    loc: list[str | int] = Field(description="where: \"body\", \"query\", \"path\", \"header\" or \"cookie\", "
+                                             "then the field's name (and index, for a list)")
+    msg: str = Field(description="what is wrong, in words")
+    type: str = Field(description="a stable code for the kind of problem (pydantic's error type)")
+
+
+class ErrorBody(BaseModel):
+    """Every error answer of the API (4xx, 5xx), in one shape (docs/api_errors.md)."""
+
+    model_config = ConfigDict(extra="allow", json_schema_extra={"additionalProperties": True})
+    detail: str = Field(description="what went wrong, for people")
+    errors: list[FieldError] | None = Field(None, description="a 422 for a request that does not fit this schema: "
+                                                              "each field's problem")
 
 
 # ------------------------------------------------------------------------------------------------- live
@@ -476,8 +542,9 @@ class LiveCreate(BaseModel):
     recorded_at: datetime | None = Field(None, description="when the recording starts (default: now); send it with "
                                                            "your UTC offset: its calendar day is the setup's day")
     notes: str = Field("", max_length=10_000)
-    ball_mass_kg: float = Field(0.0, ge=0.0, le=1.0, description="a ball at the hand until release (a baseball: "
-                                                                 "0.145); 0 = no ball")
+    ball_mass_kg: float = Field(0.145, ge=0.0, le=1.0, description="a ball at the hand until release, kg: a "
+                                                                   "baseball 0.145 (the default), a softball 0.19; "
+                                                                   "0 = no ball")
 
 
 class MalformedExample(BaseModel):
@@ -522,7 +589,8 @@ class LiveSession(BaseModel):
     last_error: str | None
     alignment: dict | None = Field(None, description="the output contract's alignment object once the alignment "
                                                      "trial (or the setup's) is known")
-    ball_mass_kg: float = Field(0.0, description="the ball mass the session is analysed with, kg")
+    ball_mass_kg: float = Field(description="the ball mass the session is analysed with, kg (held until release: "
+                                            "the peak of upper-arm internal rotation)")
     stats: LiveStats
 
 

@@ -13,6 +13,17 @@ The pool has ``workers + 1`` processes: analyses use at most ``workers``, so an 
 Processes are spawned (not forked: the server has threads) and warmed at start-up. A worker that dies breaks
 the pool; the runner makes a new one and queues the interrupted job again.
 
+Shutting down goes in order: the workers ignore SIGINT and SIGTERM (Ctrl+C, and systemd's stop, reach the
+whole process group), so they keep running while the server stops claiming, cancels its running jobs and
+gives them back to the queue without counting the attempt (``queue.release``); then it kills the workers
+(SIGKILL: they ignore SIGTERM). A worker that the signal killed first would otherwise have turned a clean stop
+into a failed attempt.
+
+A job's failure is always recorded: if writing it fails too (the disk is full, so even the one page that
+marks the job failed cannot be written), the runner gives back the :class:`~throwlab.store.db.DiskReserve`
+and tries again, backing off, while the job keeps its lease; no task ever ends with an exception nobody
+retrieves. A disk-full while storing results fails the job with a message that says so.
+
 Database calls go through ``asyncio.to_thread`` so the event loop never waits on SQLite.
 """
 
@@ -34,6 +45,7 @@ from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Callable
 
 from throwlab.formats.errors import InputError
+from throwlab.store.db import DiskReserve, is_disk_full
 from throwlab.store.raw import RawDataError, RawStoreConfig
 
 from . import worker
@@ -43,6 +55,9 @@ log = logging.getLogger("throwlab.jobs")
 
 #: The parsed bundles of fresh uploads kept for their first analysis (bounded: memory).
 MAX_HINTS = 4
+#: A job's error when its results could not be stored because the disk is full.
+DISK_FULL_ERROR = ("the server's disk is full: the analysis finished but its results could not be stored. Free "
+                   "some disk space on the server, then retry the job")
 
 StoreResults = Callable[[Any, Job, worker.AnalysisOutput], None]
 LoadInputs = Callable[[Job], worker.AnalysisInputs]
@@ -52,7 +67,8 @@ class JobRunner:
     """Owns the worker pool and the dispatcher; one per server process (see the module docstring)."""
 
     def __init__(self, queue: SQLiteJobQueue, raw_config: RawStoreConfig, *, workers: int, lease_s: float,
-                 store_results: StoreResults, load_inputs: LoadInputs, stage_delay_s: float = 0.0) -> None:
+                 store_results: StoreResults, load_inputs: LoadInputs, stage_delay_s: float = 0.0,
+                 reserve: DiskReserve | None = None) -> None:
         self.queue = queue
         self.raw_config = raw_config
         self.workers = workers
@@ -60,6 +76,7 @@ class JobRunner:
         self.store_results = store_results
         self.load_inputs = load_inputs
         self.stage_delay_s = stage_delay_s
+        self.reserve = reserve
         self.owner = f"{socket.gethostname()}:{os.getpid()}:{uuid.uuid4().hex[:8]}"
         self._ctx = multiprocessing.get_context("spawn")
         self._progress_q = self._ctx.Queue()
@@ -115,11 +132,13 @@ class JobRunner:
 
     @staticmethod
     def _terminate_pool(pool: ProcessPoolExecutor) -> None:
+        """End the pool's processes: SIGKILL (they ignore SIGTERM: see the module docstring); whatever they were
+        computing has been given back to the queue or is discarded."""
         processes = list(getattr(pool, "_processes", {}).values())
         pool.shutdown(wait=False, cancel_futures=True)
         for p in processes:
             if p.is_alive():
-                p.terminate()
+                p.kill()
         for p in processes:
             p.join(timeout=5)
 
@@ -129,13 +148,14 @@ class JobRunner:
     # --------------------------------------------------------------------------------------------- uploads
 
     async def check_upload(self, zip_bytes: bytes | None, files: dict[str, bytes] | None,
-                           source: str, limits: Any = None) -> worker.UploadCheck:
-        """Validate an upload in a worker process (raises InputError with the reader's message); ``limits``:
-        the server's :class:`~throwlab.formats.bundle.BundleLimits` (default: the reader's)."""
+                           source: str, limits: Any = None, staging: str | None = None) -> worker.UploadCheck:
+        """Validate an upload in a worker process (raises InputError with the reader's message, OSError when
+        its files cannot be written); ``limits``: the server's :class:`~throwlab.formats.bundle.BundleLimits`
+        (default: the reader's); ``staging``: the upload id whose staging area receives the files."""
         loop = asyncio.get_running_loop()
         try:
-            return await loop.run_in_executor(self._pool, functools.partial(worker.check_upload, limits=limits),
-                                              zip_bytes, files, source)
+            return await loop.run_in_executor(self._pool, functools.partial(
+                worker.check_upload, limits=limits, staging=staging), zip_bytes, files, source)
         except BrokenProcessPool:
             self._replace_broken_pool()
             raise
@@ -146,6 +166,10 @@ class JobRunner:
             self._hints[session_id] = parsed
             while len(self._hints) > MAX_HINTS:
                 self._hints.popitem(last=False)
+
+    def forget(self, session_id: int) -> None:
+        """Drop a kept parsed bundle (its session's transaction did not commit; callable from any thread)."""
+        self._take_hint(session_id)
 
     def _take_hint(self, session_id: int) -> worker.ParsedBundle | None:
         with self._hints_lock:
@@ -181,6 +205,8 @@ class JobRunner:
         while not self._stopping:
             await asyncio.sleep(self.lease_s / 4)
             try:
+                if self.reserve is not None:
+                    await asyncio.to_thread(self.reserve.ensure)  # made again once the disk has room
                 await asyncio.to_thread(self.queue.heartbeat, self.owner, list(self._in_flight), self.lease_s)
                 if await asyncio.to_thread(self.queue.requeue_expired):
                     self.wake()
@@ -215,6 +241,21 @@ class JobRunner:
                     log.exception("recording progress of job %s failed", job_id)
 
     async def _run(self, job: Job) -> None:
+        """Analyse ``job`` and store its results, or record why not; never raises but CancelledError."""
+        try:
+            failure = await self._analyse_and_store(job)
+            if failure is not None:
+                await self._record_failure(job, *failure)
+        except asyncio.CancelledError:
+            raise
+        except Exception:  # a bug of the runner itself: logged here rather than lost in an unretrieved task
+            log.exception("job %s: the runner failed", job.id)
+        finally:
+            self._in_flight.pop(job.id, None)
+            self.wake()
+
+    async def _analyse_and_store(self, job: Job) -> tuple[str, bool] | None:
+        """Run the analysis and store it; returns None when done, else (error, retryable) to record."""
         from throwlab.motion.errors import AnalysisError
 
         loop = asyncio.get_running_loop()
@@ -228,22 +269,49 @@ class JobRunner:
                                            lambda tx: self.store_results(tx, job, out))
             if not done:
                 log.warning("job %s: lease lost before the results were stored; discarded", job.id)
+            return None
         except asyncio.CancelledError:
             raise
         except (InputError, AnalysisError, RawDataError) as exc:
-            await asyncio.to_thread(self.queue.fail, job.id, self.owner, str(exc), False)
+            return str(exc), False
         except BrokenProcessPool:
             log.error("job %s: a worker process died; restarting the pool", job.id)
             self._replace_broken_pool()
-            await asyncio.to_thread(self.queue.fail, job.id, self.owner,
-                                    "the worker process died during the analysis", True)
+            return "the worker process died during the analysis", True
         except Exception as exc:
+            if is_disk_full(exc):
+                log.error("job %s: the disk is full; its results could not be stored (%s)", job.id, exc)
+                self._disk_full()
+                return DISK_FULL_ERROR, False
             log.error("job %s failed:\n%s", job.id, traceback.format_exc())
-            await asyncio.to_thread(self.queue.fail, job.id, self.owner,
-                                    f"internal error: {type(exc).__name__}: {exc}", False)
-        finally:
-            self._in_flight.pop(job.id, None)
-            self.wake()
+            return f"internal error: {type(exc).__name__}: {exc}", False
+
+    async def _record_failure(self, job: Job, error: str, retryable: bool) -> None:
+        """``queue.fail`` until it is written: a full disk (or a database briefly unwritable) only delays it. The
+        job stays in flight meanwhile, so its lease is renewed whenever writing works again."""
+        delay = 0.1
+        while True:
+            try:
+                await asyncio.to_thread(self.queue.fail, job.id, self.owner, error, retryable)
+                break
+            except asyncio.CancelledError:
+                raise
+            except Exception as exc:
+                if is_disk_full(exc):
+                    self._disk_full()
+                log.error("job %s: could not record its failure (%s: %s); trying again in %.1f s", job.id,
+                          type(exc).__name__, exc, delay)
+            await asyncio.sleep(delay)
+            delay = min(2 * delay, max(self.lease_s / 8, 0.1))
+        if self.reserve is not None:
+            await asyncio.to_thread(self.reserve.ensure)
+
+    def _disk_full(self) -> None:
+        """Give back the disk reserve (once), so that what failed can be written down."""
+        if self.reserve is not None and self.reserve.release():
+            log.warning("the disk is full: gave back the %d MB disk reserve %s so that failures can be recorded "
+                        "(it is made again when there is room)", self.reserve.size // (1024 * 1024),
+                        self.reserve.path)
 
     def _replace_broken_pool(self) -> None:
         old = self._pool

@@ -41,8 +41,10 @@ def init_worker(progress_queue: Any, raw_config: RawStoreConfig, stage_delay_s: 
     """Pool initializer: keep the progress queue and raw store, import the core, and exit with the parent.
 
     ``stage_delay_s`` (tests only, ``THROWLAB_TEST_WORKER_STAGE_DELAY_S``) sleeps at every progress stage."""
-    # Ctrl+C reaches the whole process group; the server stops the workers itself
+    # Ctrl+C and systemd's SIGTERM reach the whole process group; the server stops the workers itself once it
+    # has given their jobs back to the queue (a worker dying first would count its job as a failed attempt)
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
     _state.update(queue=progress_queue, raw=raw_config.open(), delay=stage_delay_s)
 
     def watchdog() -> None:  # a worker whose server was killed (kill -9) must not linger
@@ -120,8 +122,49 @@ def safe_member_name(name: str) -> str:
     return pure.as_posix()
 
 
+#: The name the upload's zip has on the worker's disk while it is read (never shown: see :func:`_as_sent`).
+_UPLOAD_TEMP_NAME = "throwlab-upload-bundle.zip"
+
+
+def _zip_names(path: Path) -> list[str]:
+    """The file entries of a zip as its sender named them (POSIX separators, without macOS' ``__MACOSX/``
+    junk), or [] if it cannot be listed. Only for a zip whose entry count the reader has accepted."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(path) as zf:
+            names = [i.filename.replace("\\", "/") for i in zf.infolist() if not i.is_dir()]
+    except (zipfile.BadZipFile, OSError, ValueError, RuntimeError):
+        return []
+    return [n for n in names if not n.startswith("__MACOSX/")]
+
+
+def _as_sent(exc: InputError, path: Path, source: str) -> InputError:
+    """``exc`` of the zip read at ``path`` restated with the names the user sent: the bundle as ``source``
+    (never the server's temporary path), a member as it is named inside the zip (with the one folder the reader
+    looks through when everything is inside it, e.g. ``session_03/upper_arm.csv``)."""
+    from throwlab.formats.bundle import FOREARM_FILE, UPPER_ARM_FILE
+
+    folder = str(path.parent)
+
+    def shown(text: str) -> str:
+        return text.replace(str(path), source).replace(folder, source).replace(_UPLOAD_TEMP_NAME, source)
+
+    if exc.file in (str(path), path.name) or exc.file.startswith(folder):
+        file = source
+    else:  # a member: the reader accepted the zip's directory, so listing it is bounded
+        names = _zip_names(path)
+        tops = {n.split("/", 1)[0] for n in names}
+        inside = (len(tops) == 1 and all("/" in n for n in names)
+                  and not {UPPER_ARM_FILE, FOREARM_FILE} & set(names))
+        prefix = f"{tops.pop()}/" if inside else ""
+        file = prefix + exc.file if prefix + exc.file in names else exc.file
+    return InputError(file, shown(exc.reason), exc.line, exc.field)
+
+
 def check_upload(zip_bytes: bytes | None, files: dict[str, bytes] | None, source: str,
-                 raw_config: RawStoreConfig | None = None, limits: Any = None) -> UploadCheck:
+                 raw_config: RawStoreConfig | None = None, limits: Any = None,
+                 staging: str | None = None) -> UploadCheck:
     """Validate an upload with the reader and, only if it is valid, put its files into the raw store.
 
     Args:
@@ -131,29 +174,37 @@ def check_upload(zip_bytes: bytes | None, files: dict[str, bytes] | None, source
         raw_config: where to store; default the pool's store (set by :func:`init_worker`).
         limits: a :class:`~throwlab.formats.bundle.BundleLimits` (the server's ``THROWLAB_MAX_*`` settings);
             default its defaults. A zip over a limit is refused from its directory, before it is unpacked.
+        staging: an upload id (:meth:`~throwlab.store.raw.LocalRawStore.begin_upload`): the files go to that
+            upload's staging area, for the server to promote when it commits the session; None: straight into
+            the store (the demo seeding, tests).
 
     Raises:
         InputError: whatever ``load_bundle`` finds wrong (file, line, field and a readable reason), names it
-            cannot keep included (see :func:`throwlab.formats.bundle.check_member_names`).
+            cannot keep included (see :func:`throwlab.formats.bundle.check_member_names`). The file is named
+            as the user sent it: ``source`` for the bundle, a zip member as it is named in the zip.
+        OSError: the files could not be written (e.g. ENOSPC: the disk is full).
     """
     from throwlab.formats.bundle import SESSION_FILE, BundleLimits, athlete_to_json, load_bundle, load_bundle_files
 
     limits = limits if limits is not None else BundleLimits()
     if zip_bytes is not None:
         with tempfile.TemporaryDirectory(prefix="throwlab-upload-") as tmp:
-            path = Path(tmp) / (Path(source).name or "bundle.zip")
-            if not path.name.lower().endswith(".zip"):
-                path = path.with_name(path.name + ".zip")
+            path = Path(tmp) / _UPLOAD_TEMP_NAME  # not the user's name: any name they send must work
             path.write_bytes(zip_bytes)
-            bundle = load_bundle(path, limits)
+            try:
+                bundle = load_bundle(path, limits)
+                for name in bundle.raw_files:  # a zip may name members "../x" or "/x"; they could not be written back
+                    safe_member_name(name)
+            except InputError as exc:
+                raise _as_sent(exc, path, source) from None
     else:  # in memory: the names never touch a file system
         bundle = load_bundle_files(files or {}, source, limits)
-    for name in bundle.raw_files:  # a zip may name members "../x" or "/x"; they could not be written back
-        safe_member_name(name)
+        for name in bundle.raw_files:
+            safe_member_name(name)
     raw = _raw_store(raw_config)
     stored = []
     for name, content in sorted(bundle.raw_files.items()):
-        stored.append((name, raw.put(content), len(content)))
+        stored.append((name, raw.put(content) if staging is None else raw.stage(staging, content), len(content)))
     digest = bundle_digest({n: s for n, s, _ in stored})
     has_json = SESSION_FILE in bundle.raw_files
     return UploadCheck(
@@ -264,7 +315,7 @@ def run_analysis(job_id: int | None, files: dict[str, str], athlete_json: dict |
                                {k: v.get("magnetic_reference_g_ut") for k, v in prior_alignment.items()})
     result = analyze_session(recording, athlete, settings, progress=progress, prior=prior)
     _report(job_id, "storing the results", 0.92)
-    doc = session_to_dict(result)
+    doc = session_to_dict(result, athlete, bundle.ball_mass_kg)
     rows = []
     for i, th in enumerate(doc.pop("throws")):  # strict JSON only: a NaN would make the API's answers invalid
         try:

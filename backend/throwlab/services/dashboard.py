@@ -32,7 +32,9 @@ def roster(db: Any, scope: Scope, now: datetime | None = None) -> list[dict]:
 
 
 def session_throws(db: Any, scope: Scope, session_id: int) -> list[dict]:
-    """The session's throws (metrics) with each throw's chain timing from its stored result."""
+    """The session's throws (metrics) with each throw's chain timing from its stored result; NotFound for a
+    session that does not exist or is outside the scope (not an empty list: ids do not leak)."""
+    scope.session(db, session_id)
     where, params = scope.athletes_sql("th.athlete_id")
     rows = db.execute(f"""
         SELECT th.*, EXISTS(SELECT 1 FROM flags f WHERE f.throw_id = th.id AND f.resolved_at IS NULL) AS flagged,

@@ -95,6 +95,14 @@ class Scope:
             raise NotFound(f"athlete {athlete_id} not found")
         return row
 
+    def session(self, db: Any, session_id: int) -> Any:
+        """The session row if visible (its athlete is), else NotFound."""
+        where, params = self.athletes_sql("s.athlete_id")
+        row = db.execute(f"SELECT s.* FROM sessions s WHERE s.id = ? AND {where}", (session_id, *params)).fetchone()
+        if row is None:
+            raise NotFound(f"session {session_id} not found")
+        return row
+
     def team(self, db: Any, team_id: int) -> Any:
         where, params = self.teams_sql("t.id")
         row = db.execute(f"SELECT t.* FROM teams t WHERE t.id = ? AND {where}", (team_id, *params)).fetchone()

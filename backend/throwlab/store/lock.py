@@ -1,12 +1,19 @@
-"""The data folder's server lock: one throwlab server per data folder (the single writer, and the proof that
-jobs left ``running`` by anyone else were interrupted).
+"""The data folder: its server lock, and its permissions.
 
-An exclusive ``flock`` on ``<data dir>/server.lock``, held for the server's lifetime; the kernel releases it
-when the process dies, however it dies (kill -9 included), so a restarted server takes over at once.
+The server lock: one throwlab server per data folder (the single writer, and the proof that jobs left
+``running`` by anyone else were interrupted). An exclusive ``flock`` on ``<data dir>/server.lock``, held for
+the server's lifetime; the kernel releases it when the process dies, however it dies (kill -9 included), so a
+restarted server takes over at once.
+
+Permissions: the database holds password hashes and athletes' health data, the raw files their recordings.
+Whatever the process umask (022 is common), the server makes its folders ``0700`` (:func:`make_private_dir`)
+and its files ``0600`` (:func:`make_private_file`, ``O_CREAT`` with mode 0600 and an explicit ``chmod``, since
+a umask can only take bits away), and tightens what an older version left looser when it starts.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 from pathlib import Path
 
@@ -16,6 +23,50 @@ except ImportError:  # pragma: no cover - not POSIX
     fcntl = None  # type: ignore[assignment]
 
 LOCK_FILE = "server.lock"
+log = logging.getLogger("throwlab.store")
+#: Modes of the server's folders and files: the owner only.
+PRIVATE_DIR_MODE = 0o700
+PRIVATE_FILE_MODE = 0o600
+
+
+def make_private_dir(path: Path) -> bool:
+    """Create the folder ``path`` (and missing parents) if needed and make it mode 0700 (owner only), whatever
+    the umask. Parents that existed are left alone; parents created here are 0700 too. Returns whether the
+    mode had to change (an older or hand-made folder was looser)."""
+    path = Path(path)
+    missing = []
+    p = path
+    while not p.exists() and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    for p in reversed(missing):
+        try:
+            os.mkdir(p, PRIVATE_DIR_MODE)
+        except FileExistsError:
+            pass
+    return _chmod(path, PRIVATE_DIR_MODE)
+
+
+def make_private_file(path: Path) -> bool:
+    """Make the existing file ``path`` mode 0600 (owner only); returns whether the mode had to change. A file
+    missing (e.g. a WAL that was checkpointed away) is no error."""
+    try:
+        return _chmod(Path(path), PRIVATE_FILE_MODE)
+    except FileNotFoundError:
+        return False
+
+
+def _chmod(path: Path, mode: int) -> bool:
+    st = path.stat()
+    if st.st_mode & 0o7777 == mode:
+        return False
+    try:
+        os.chmod(path, mode)
+    except PermissionError:  # not ours (an administrator's folder): say so rather than refuse to start
+        log.warning("%s is mode %o and cannot be made %o (owned by uid %d): other local users may read it",
+                    path, st.st_mode & 0o7777, mode, st.st_uid)
+        return False
+    return True
 
 
 class ServerLockError(RuntimeError):
@@ -28,7 +79,9 @@ class ServerLock:
         self._fd: int | None = None
 
     def acquire(self) -> "ServerLock":
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, PRIVATE_FILE_MODE)
+        if os.fstat(fd).st_mode & 0o7777 != PRIVATE_FILE_MODE:
+            os.fchmod(fd, PRIVATE_FILE_MODE)
         if fcntl is not None:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)

@@ -5,30 +5,28 @@ from __future__ import annotations
 from fastapi import APIRouter, Request, Response, status
 
 from throwlab.services import auth as svc
-from throwlab.services.errors import Unauthorized
 
-from ..deps import CSRF_COOKIE, SESSION_COOKIE, CurrentUser, DbDep, PageDep, SettingsDep
+from ..deps import CSRF_COOKIE, SESSION_COOKIE, ClientDep, CurrentUser, DbDep, PageDep, SettingsDep, ThrottleDep
 from ..schemas import LoginRequest, LoginResponse, Page, SafeInt, TokenCreate, TokenCreated, TokenPublic, UserPublic
 
 router = APIRouter(prefix="/auth", tags=["auth"])
 
 
 @router.post("/login", response_model=LoginResponse, responses={
-    429: {"description": "too many failed logins for the account or the client address (`Retry-After`)"}})
-def login(body: LoginRequest, request: Request, response: Response, db: DbDep,
-          settings: SettingsDep) -> LoginResponse:
+    401: {"description": "wrong email or password"},
+    429: {"description": "wait before trying again (`Retry-After`, s): too many wrong passwords for this account "
+                         "from this address, or from this address"}})
+def login(body: LoginRequest, response: Response, db: DbDep, settings: SettingsDep, throttle: ThrottleDep,
+          client: ClientDep) -> LoginResponse:
     """Check email and password; set the session cookie (HttpOnly) and the CSRF cookie, return the CSRF token.
-    After ``THROWLAB_LOGIN_MAX_FAILURES`` failures within ``THROWLAB_LOGIN_WINDOW_S`` attempts answer 429."""
-    throttle = request.app.state.login_throttle
-    client = request.client.host if request.client else None
-    throttle.check(body.email, client)
-    try:
+    After ``THROWLAB_LOGIN_MAX_FAILURES`` wrong passwords for an account from one address, each further one
+    makes the next try wait twice as long (429 + ``Retry-After`` until then; services/login_throttle.py)."""
+
+    def check():
         with db.read() as r:
-            row = svc.authenticate(r, body.email, body.password)
-    except Unauthorized:
-        throttle.failed(body.email, client)
-        raise
-    throttle.succeeded(body.email)
+            return svc.authenticate(r, body.email, body.password)
+
+    row = throttle.attempt(body.email, client, check)
     with db.write() as w:
         token = svc.create_login(w, row, body.password, settings.session_hours)
     csrf = svc.csrf_token(settings.secret_key.get_secret_value(), token)
@@ -61,10 +59,13 @@ def me(user: CurrentUser) -> UserPublic:
 
 
 @router.post("/tokens", response_model=TokenCreated, status_code=status.HTTP_201_CREATED)
-def create_token(body: TokenCreate, user: CurrentUser, db: DbDep) -> TokenCreated:
-    """A bearer token for scripts (``Authorization: Bearer <token>``); the token is shown only in this answer."""
+def create_token(body: TokenCreate, user: CurrentUser, db: DbDep, settings: SettingsDep) -> TokenCreated:
+    """A bearer token for scripts (``Authorization: Bearer <token>``); the token is shown only in this answer.
+    It expires after ``expires_days`` (default ``THROWLAB_TOKEN_DAYS``, at most ``THROWLAB_TOKEN_MAX_DAYS``),
+    and is revoked when the user's password changes."""
     with db.write() as w:
-        row, token = svc.create_token(w, user, body.name, body.expires_days)
+        row, token = svc.create_token(w, user, body.name, body.expires_days, settings.token_days,
+                                      settings.token_max_days)
     return TokenCreated(**TokenPublic.of(row).model_dump(), token=token)
 
 

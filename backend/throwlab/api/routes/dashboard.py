@@ -51,7 +51,8 @@ def flag_queue(scope: ScopeDep, db: DbDep) -> list[dict]:
         return svc.flag_queue(r, scope)
 
 
-@router.get("/throws/{throw_id}")
+@router.get("/throws/{throw_id}", response_class=Response, responses={
+    200: {"description": "the throw page's data", "content": {"application/json": {"schema": {"type": "object"}}}}})
 def throw_page(throw_id: SafeInt, scope: ScopeDep, db: DbDep) -> Response:
     """The throw page's data: metrics, flags, the full result (output contract) and the 3-D viewer's URL."""
     from throwlab.viewer.scene import plan_throw_scene, viewer_query
@@ -89,13 +90,14 @@ def _scene(result: bytes) -> bytes:
     return data
 
 
-@router.get("/throws/{throw_id}/scene.viser")
+@router.get("/throws/{throw_id}/scene.viser", response_class=Response, responses={
+    200: {"description": "a viser recording", "content": {"application/octet-stream": {}}}})
 async def throw_scene(throw_id: SafeInt, scope: ScopeDep, db: DbDep) -> Response:
     """The throw's 3-D replay as a viser recording (built once per result, then cached)."""
     with db.read() as r:
         _, result, _ = svc.throw_detail(r, scope, throw_id)
     data = await run_in_threadpool(_scene, result)
-    return Response(data, media_type="application/octet-stream", headers={"Cache-Control": "private, max-age=3600"})
+    return Response(data, media_type="application/octet-stream")  # no-store, as all API data (api/headers.py)
 
 
 def _viser_client() -> Path:

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
+import sqlite3
 from typing import Literal
 
 from fastapi import APIRouter
 
 from throwlab.services import jobs as svc
+from throwlab.services.sessions import disk_full_answer
 
 from ..deps import DbDep, PageDep, QueueDep, RunnerDep, ScopeDep
 from ..schemas import JobPublic, Page, SafeInt
@@ -30,9 +32,16 @@ def get_job(job_id: SafeInt, scope: ScopeDep, db: DbDep) -> JobPublic:
         return JobPublic.of(svc.get_job(r, scope, job_id))
 
 
-@router.post("/{job_id}/retry", response_model=JobPublic, status_code=202)
+@router.post("/{job_id}/retry", response_model=JobPublic, status_code=202,
+             responses={507: {"description": "the server's disk is full: nothing was queued"}})
 def retry_job(job_id: SafeInt, scope: ScopeDep, db: DbDep, queue: QueueDep, runner: RunnerDep) -> JobPublic:
     """Queue a failed job again."""
-    job = svc.retry_job(db, queue, scope, job_id)
+    try:
+        job = svc.retry_job(db, queue, scope, job_id)
+    except (OSError, sqlite3.Error) as exc:
+        full = disk_full_answer(exc, "the job could not be queued again")
+        if full is None:
+            raise
+        raise full from None
     runner.wake()
     return JobPublic.of(job)

@@ -2,14 +2,12 @@
 
 from __future__ import annotations
 
-from datetime import date
-
 from fastapi import APIRouter, Body, status
 
 from throwlab.services import sensors as svc
 
 from ..deps import DbDep, PageDep, ScopeDep
-from ..schemas import CalibrationPublic, Page, SafeInt, SensorCreate, SensorPublic, SetupCreate, SetupPublic
+from ..schemas import CalibrationPublic, IsoDate, Page, SafeInt, SensorCreate, SensorPublic, SetupCreate, SetupPublic
 
 router = APIRouter(tags=["sensors"])
 
@@ -54,7 +52,7 @@ def list_calibrations(sensor_id: SafeInt, scope: ScopeDep, db: DbDep, page: Page
 
 @router.get("/setups", response_model=Page[SetupPublic])
 def list_setups(scope: ScopeDep, db: DbDep, page: PageDep, athlete_id: SafeInt | None = None,
-                date: date | None = None) -> Page[SetupPublic]:
+                date: IsoDate | None = None) -> Page[SetupPublic]:
     with db.read() as r:
         rows, total = svc.list_setups(r, scope, page.limit, page.offset, athlete_id, date)
     return Page(items=[SetupPublic.of(s) for s in rows], total=total, limit=page.limit, offset=page.offset)

@@ -6,7 +6,7 @@ from fastapi import APIRouter, Request, status
 
 from throwlab.services import users as svc
 
-from ..deps import CurrentUser, DbDep, PageDep, ScopeDep
+from ..deps import ClientDep, CurrentUser, DbDep, PageDep, ScopeDep, ThrottleDep
 from ..schemas import Page, PasswordChange, Role, SafeInt, UserCreate, UserPublic, UserUpdate
 
 router = APIRouter(prefix="/users", tags=["users"])
@@ -36,12 +36,21 @@ def me(user: CurrentUser) -> UserPublic:
     return _pub(user)
 
 
-@router.post("/me/password", status_code=status.HTTP_204_NO_CONTENT)
-def change_password(body: PasswordChange, request: Request, scope: ScopeDep, db: DbDep) -> None:
-    """Change your password; your other browser logins end."""
+@router.post("/me/password", status_code=status.HTTP_204_NO_CONTENT, responses={
+    401: {"description": "the current password is wrong"},
+    429: {"description": "too many wrong passwords: wait (`Retry-After`, s), as for logins"}})
+def change_password(body: PasswordChange, request: Request, scope: ScopeDep, db: DbDep, throttle: ThrottleDep,
+                    client: ClientDep) -> None:
+    """Change your password. All your bearer tokens are revoked and your other browser logins end (this one
+    stays). Wrong current passwords are throttled like logins."""
+
+    def check() -> None:
+        with db.read() as r:
+            svc.check_current_password(r, scope, body.current_password)
+
+    throttle.attempt(scope.user.email, client, check)
     with db.write() as w:
-        svc.change_own_password(w, scope, body.current_password, body.new_password,
-                                getattr(request.state, "session_token", None))
+        svc.set_own_password(w, scope, body.new_password, getattr(request.state, "session_token", None))
 
 
 @router.get("/{user_id}", response_model=UserPublic)
@@ -51,8 +60,10 @@ def get_user(user_id: SafeInt, scope: ScopeDep, db: DbDep) -> UserPublic:
 
 
 @router.patch("/{user_id}", response_model=UserPublic)
-def update_user(user_id: SafeInt, body: UserUpdate, scope: ScopeDep, db: DbDep) -> UserPublic:
-    """Change name, role, active, or set a new password (admin only)."""
+def update_user(user_id: SafeInt, body: UserUpdate, request: Request, scope: ScopeDep, db: DbDep) -> UserPublic:
+    """Change name, role, active, or set a new password (admin only). A new password or deactivation revokes
+    the user's bearer tokens and ends their browser logins."""
     with db.write() as w:
         return _pub(svc.update_user(w, scope, user_id, name=body.name, role=body.role, active=body.active,
-                                    password=body.password))
+                                    password=body.password,
+                                    keep_session_token=getattr(request.state, "session_token", None)))
