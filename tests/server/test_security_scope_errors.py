@@ -131,3 +131,16 @@ def test_values_the_schema_does_not_allow_are_refused(world):
     r = coach.patch(f"/flags/{flag['id']}", json={"resolved": 0})
     assert r.status_code == 422 and r.json()["errors"][0]["loc"] == ["body", "resolved"], r.text
     assert coach.patch(f"/flags/{flag['id']}", json={"resolved": True}).status_code == 200
+
+
+def test_flag_rules_take_numbers_only(world):
+    """The fuzzer's negative-data check: ``true`` was taken as a varus limit of 1 N·m (and 1e300 as a limit no
+    throw reaches); now 422 in the common shape, and a number still works."""
+    admin = world["admin"]
+    team = admin.ok("POST", "/teams", 201, json={"name": "Rules"})["id"]
+    for bad in (True, "60", 1e300):
+        r = admin.client.request("PATCH", f"/teams/{team}", json={"varus_limit_nm": bad})
+        assert r.status_code == 422 and isinstance(r.json()["detail"], str), (bad, r.text)
+        r = admin.client.request("POST", "/teams", json={"name": "x", "varus_baseline_pct": bad})
+        assert r.status_code == 422, (bad, r.text)
+    assert admin.ok("PATCH", f"/teams/{team}", 200, json={"varus_limit_nm": 72})["varus_limit_nm"] == 72.0

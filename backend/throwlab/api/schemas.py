@@ -135,11 +135,15 @@ class PasswordChange(BaseModel):
 # ------------------------------------------------------------------------------------------------ teams
 
 
+#: a flag rule's threshold: a JSON number (not a boolean or a string), at most 1000 (N·m or %)
+RuleNumber = Annotated[float, Field(strict=True, le=1000.0)]
+
+
 class FlagRules(BaseModel):
-    varus_limit_nm: float | None = Field(None, description="flag throws whose peak elbow varus torque exceeds "
-                                                           "this (N·m); null: rule off")
-    varus_baseline_pct: float | None = Field(15.0, description="flag throws this many percent above the athlete's "
-                                                               "baseline; null: rule off")
+    varus_limit_nm: RuleNumber | None = Field(None, description="flag throws whose peak elbow varus torque exceeds "
+                                                                "this (N·m); null: rule off")
+    varus_baseline_pct: RuleNumber | None = Field(15.0, description="flag throws this many percent above the "
+                                                                    "athlete's baseline; null: rule off")
     baseline_min_throws: SafeInt = Field(10, ge=1, description="earlier throws needed before the baseline counts")
     baseline_window: SafeInt = Field(50, ge=1, description="the baseline is the median of this many earlier throws")
 
@@ -150,8 +154,8 @@ class TeamCreate(FlagRules):
 
 class TeamUpdate(BaseModel):
     name: str | None = Field(None, min_length=1, max_length=200)
-    varus_limit_nm: float | None = None
-    varus_baseline_pct: float | None = None
+    varus_limit_nm: RuleNumber | None = None
+    varus_baseline_pct: RuleNumber | None = None
     baseline_min_throws: SafeInt | None = Field(None, ge=1)
     baseline_window: SafeInt | None = Field(None, ge=1)
 
