@@ -6,4 +6,9 @@ Layout (see docs/architecture.md):
 - ``throwlab.cli``     — the ``throwlab`` command.
 """
 
-__version__ = "0.1.0"
+from importlib.metadata import PackageNotFoundError, version
+
+try:   # one source: pyproject.toml's version, as installed
+    __version__ = version("throwlab")
+except PackageNotFoundError:   # run from a checkout that was never installed (bench scripts on sys.path)
+    __version__ = "0+unknown"

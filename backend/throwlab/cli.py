@@ -8,8 +8,13 @@ line or field, or what part of the protocol is missing); nothing is written when
 from __future__ import annotations
 
 import argparse
+import secrets
 import sys
 import time
+
+import throwlab
+
+from .logs import configure_logging
 
 EPILOG_ANALYZE = """\
 A bundle is a folder or a .zip with upper_arm.csv and forearm.csv (x-io sensor CSV: Time (s), Gyroscope
@@ -107,7 +112,7 @@ def _body_line(athlete, ball_mass_kg: float) -> str:
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .formats.bundle import load_bundle
     from .formats.errors import InputError
-    from .formats.results_json import NonFiniteResult, session_to_dict, write_json_atomic
+    from .formats.results_json import NonFiniteResult, dumps_strict, session_to_dict, write_json_atomic
     from .motion.errors import AnalysisError
     from .motion.pipeline import analyze_session
 
@@ -141,15 +146,21 @@ def cmd_analyze(args: argparse.Namespace) -> int:
         progress.done()
         return _fail(f"{args.bundle}: {e}")
     progress.done()
+    to_stdout = args.json == "-"
     try:  # strict JSON and a table of numbers: a NaN is an error, not a result
-        if args.json:
+        if to_stdout:
+            sys.stdout.write(dumps_strict(session_to_dict(result, bundle.athlete, ball)) + "\n")
+        elif args.json:
             write_json_atomic(args.json, session_to_dict(result, bundle.athlete, ball))
         _check_finite(result)
     except NonFiniteResult as e:
         return _fail(f"{args.bundle}: {e}")
-    print(_body_line(bundle.athlete, ball))
-    print(_summary(result))
-    if args.json:
+    except OSError as e:
+        return _fail(f"--json {args.json}: cannot write the results there ({e.strerror or e})")
+    table = sys.stderr if to_stdout else sys.stdout    # the JSON alone on stdout, for a pipe
+    print(_body_line(bundle.athlete, ball), file=table)
+    print(_summary(result), file=table)
+    if args.json and not to_stdout:
         print(f"results written to {args.json}")
     return 0
 
@@ -166,6 +177,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
         return _fail("--throws must be 0 or more")
     if not 0 <= args.ball_mass <= 1:
         return _fail(f"--ball-mass {args.ball_mass:g}: choose a mass from 0 to 1 kg")
+    if args.seed is None:   # a new session each time (a second upload of the same one is a duplicate)
+        args.seed = secrets.randbelow(2**31)
     sim = simulate_session(SimulationSettings(fs_hz=args.fs, n_throws=args.throws, seed=args.seed,
                                               handedness="left" if args.left else "right",
                                               with_mag=not args.no_mag, ball_mass_kg=args.ball_mass,
@@ -189,7 +202,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     if args.independent_drops:
         print(f"  independent drops: upper_arm.csv {files['upper_arm'].n_samples} rows, forearm.csv "
               f"{files['forearm'].n_samples} rows, {n} instants both hold")
-    print(f"simulated {args.throws} throw(s), {n / args.fs:.1f} s at {args.fs:g} Hz → {args.out}")
+    print(f"simulated {args.throws} throw(s), {n / args.fs:.1f} s at {args.fs:g} Hz, seed {args.seed} → {args.out}")
     return 0
 
 
@@ -208,14 +221,18 @@ def uncalibrated(recording, seed: int):
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="throwlab", description="Analyse overhead throws recorded with two IMUs "
                                 "(upper arm and forearm).")
-    p.add_argument("--version", action="version", version="throwlab 0.1.0")
+    p.add_argument("--version", action="version", version=f"throwlab {throwlab.__version__}")
+    p.add_argument("--log-level", default=None, metavar="LEVEL",
+                   help="debug, info, warning (default), error; or THROWLAB_LOG_LEVEL. THROWLAB_LOG_FORMAT=json "
+                   "writes one JSON object per line (for log collectors)")
     sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
     a = sub.add_parser("analyze", help="find every throw in a session bundle and reconstruct it",
                        description="Find every throw in a session bundle and reconstruct its rotation rates, "
                        "kinematic-chain timing and arm path.", epilog=EPILOG_ANALYZE,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     a.add_argument("bundle", help="session folder or .zip")
-    a.add_argument("--json", metavar="OUT.json", help="write the full results (output contract) here")
+    a.add_argument("--json", metavar="OUT.json", help="write the full results (output contract) here; - for "
+                   "stdout (the table then goes to stderr)")
     a.add_argument("--quiet", action="store_true", help="no progress line")
     a.add_argument("--ignore-magnetometer", action="store_true",
                    help="take the heading from the gyroscope even when the files have magnetometer columns")
@@ -235,7 +252,8 @@ def build_parser() -> argparse.ArgumentParser:
                        description="Write a protocol-following simulated session (folder, or .zip if OUT ends "
                        "with .zip) with truth.json: the exact results in the output contract.")
     s.add_argument("out", metavar="OUT_BUNDLE")
-    s.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    s.add_argument("--seed", type=int, default=None,
+                   help="random seed (default: a new one each time, printed: the same seed gives the same session)")
     s.add_argument("--throws", type=int, default=3, help="number of throws (default 3)")
     s.add_argument("--fs", type=float, default=1000.0, help="sample rate in Hz (default 1000)")
     s.add_argument("--left", action="store_true", help="a left-handed thrower")
@@ -266,7 +284,15 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    return args.func(args)
+    try:
+        configure_logging(args.log_level)
+    except ValueError as e:
+        return _fail(str(e))
+    try:
+        return args.func(args)
+    except KeyboardInterrupt:
+        print("throwlab: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

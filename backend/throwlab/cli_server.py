@@ -15,6 +15,8 @@ import sys
 import tempfile
 from pathlib import Path
 
+from .logs import configure_logging
+
 EPILOG_SERVE = """\
 Settings come from the environment (THROWLAB_DB, THROWLAB_DATA_DIR, THROWLAB_SECRET_KEY, THROWLAB_MAX_UPLOAD_MB,
 THROWLAB_WORKERS, THROWLAB_ADMIN_EMAIL / THROWLAB_ADMIN_PASSWORD, …; see throwlab/settings.py); options here
@@ -68,8 +70,11 @@ def _run(settings, host: str, port: int, log_level: str) -> int:
     except OSError as exc:
         return _fail(f"cannot prepare the data folder {settings.data_path}: {exc}")
     proxies = settings.forwarded_allow_ips.strip()  # X-Forwarded-For only from these (none by default)
+    # THROWLAB_LOG_FORMAT=json: uvicorn's own records go through the same JSON handler (logs.configure_logging)
+    json_logs = (os.environ.get("THROWLAB_LOG_FORMAT") or "text").strip().lower() == "json"
+    extra = {"log_config": None} if json_logs else {}
     uvicorn.run(create_app(settings), host=host, port=port, log_level=log_level, workers=1,
-                proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None)
+                proxy_headers=bool(proxies), forwarded_allow_ips=proxies or None, **extra)
     return 0
 
 
@@ -85,7 +90,13 @@ def cmd_serve(args: argparse.Namespace) -> int:
         return _fail(f"bad settings: {exc}")
     print(f"throwlab server: {_url(args.host, args.port)} (docs at /docs); database {settings.db.resolve()}, "
           f"data folder {settings.data_path.resolve()}", file=sys.stderr, flush=True)
-    return _run(settings, args.host, args.port, "info")
+    # the server tells what it does at info unless told otherwise (--log-level / THROWLAB_LOG_LEVEL)
+    level = getattr(args, "log_level", None) or os.environ.get("THROWLAB_LOG_LEVEL") or "info"
+    try:
+        configure_logging(level)
+    except ValueError as exc:
+        return _fail(str(exc))
+    return _run(settings, args.host, args.port, level.strip().lower())
 
 
 def cmd_demo(args: argparse.Namespace) -> int:
@@ -115,8 +126,40 @@ def cmd_demo(args: argparse.Namespace) -> int:
             shutil.rmtree(folder, ignore_errors=True)
 
 
+def _db_settings(db: Path | None):
+    from .settings import ServerSettings
+
+    return ServerSettings(**({"db": db} if db is not None else {}))
+
+
+def cmd_backup(args: argparse.Namespace) -> int:
+    from .store.backup import BackupError, backup
+
+    settings = _db_settings(args.db)
+    try:
+        s = backup(settings.db, settings.data_path, args.out)
+    except (BackupError, OSError) as exc:
+        return _fail(str(exc))
+    print(f"backup of {settings.db} → {s.path}: {s.sessions} sessions, {s.throws} throws, {s.raw_files} raw files "
+          f"({s.raw_bytes / 1e6:.1f} MB), {s.live_files} live stream(s), the secret key")
+    return 0
+
+
+def cmd_restore(args: argparse.Namespace) -> int:
+    from .store.backup import BackupError, restore
+
+    settings = _db_settings(args.db)
+    try:
+        s = restore(args.backup, settings.db, settings.data_path)
+    except (BackupError, OSError) as exc:
+        return _fail(str(exc))
+    print(f"restored {args.backup} → {settings.db} (data folder {settings.data_path}): {s.sessions} sessions, "
+          f"{s.throws} throws, {s.raw_files} raw files; start it with: throwlab serve --db {settings.db}")
+    return 0
+
+
 def add_server_parsers(subparsers) -> None:
-    """Register ``serve`` and ``demo`` on the ``throwlab`` command's subparsers."""
+    """Register ``serve``, ``demo``, ``backup`` and ``restore`` on the ``throwlab`` command's subparsers."""
     s = subparsers.add_parser("serve", help="run the server: uploads, analysis jobs, the JSON API",
                               description="Run the throwlab server (FastAPI on uvicorn) on an embedded SQLite "
                               "database.", epilog=EPILOG_SERVE, formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -138,6 +181,22 @@ def add_server_parsers(subparsers) -> None:
                    help="keep the demo database in DIR (new or empty) instead of a temporary folder")
     d.add_argument("--password", default=None, help="the demo users' password (default: a random one, printed)")
     d.set_defaults(func=cmd_demo)
+    b = subparsers.add_parser("backup", help="back up a server's database, raw files and key (while it runs)",
+                              description="Write a consistent backup of the database (SQLite's online backup API: "
+                              "safe while the server runs), every raw file it references, live streams and the "
+                              "secret key into a new folder, with a manifest. A plain cp of the database while "
+                              "the server runs can lose its newest data.")
+    b.add_argument("out", type=Path, metavar="OUT_DIR", help="a new (or empty) folder for the backup")
+    b.add_argument("--db", type=Path, default=None, metavar="PATH",
+                   help="the server's SQLite file (default: $THROWLAB_DB or ./throwlab.db)")
+    b.set_defaults(func=cmd_backup)
+    r = subparsers.add_parser("restore", help="restore a backup as a new database and data folder",
+                              description="Put a backup made by 'throwlab backup' in place as a database that does "
+                              "not exist yet (and its data folder beside it), then check it against the "
+                              "backup's manifest. Start 'throwlab serve --db PATH' on it afterwards.")
+    r.add_argument("backup", type=Path, metavar="BACKUP_DIR")
+    r.add_argument("--db", type=Path, required=True, metavar="PATH", help="the new SQLite file (must not exist)")
+    r.set_defaults(func=cmd_restore)
 
 
 def main(argv: list[str] | None = None) -> int:

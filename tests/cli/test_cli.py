@@ -5,14 +5,20 @@ from __future__ import annotations
 import json
 import os
 import pty
+import re
 import select
+import signal
 import subprocess
 import sys
 import zipfile
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
+
+import throwlab
+from tests.server.conftest import API, free_port, wait_for
 
 CMD = [sys.executable, "-m", "throwlab"]
 
@@ -156,3 +162,75 @@ def test_an_uncalibrated_bundle_is_calibrated_by_its_calibration_json(tmp_path):
     nocal = json.loads(out.read_text())
     assert nocal["throws"][0]["quality"]["verdict"] in ("warn", "bad")
     assert all(b["applied"] and np.linalg.norm(b["bias_mps2"]) > 0.2 for b in nocal["accelerometer_bias"].values())
+
+
+def test_json_to_stdout_write_failures_and_logging_options(bundle, tmp_path):
+    """CLI conventions (issue 13.4): ``--json -`` is the results alone on stdout (the table on stderr); a path
+    that cannot be written is an exit-2 message naming it, not a traceback; a log level that does not exist
+    is exit 2."""
+    r = run("analyze", str(bundle), "--json", "-", "--quiet")
+    assert r.returncode == 0, r.stderr
+    doc = json.loads(r.stdout)
+    assert doc["throws"] and "quality" in r.stderr and not (tmp_path / "-").exists()
+    r = run("analyze", str(bundle), "--json", str(tmp_path / "no" / "such" / "x.json"), "--quiet")
+    assert r.returncode == 2 and "cannot write the results there" in r.stderr and "Traceback" not in r.stderr
+    r = run("--log-level", "loud", "analyze", str(bundle))
+    assert r.returncode == 2 and "log level 'loud'" in r.stderr
+    r = run("--version")
+    assert r.returncode == 0 and r.stdout.strip() == f"throwlab {throwlab.__version__}" != "throwlab 0+unknown"
+
+
+def test_simulate_draws_a_new_seed_each_time_and_prints_it(tmp_path):
+    seeds = []
+    for name in ("a", "b"):
+        r = run("simulate", str(tmp_path / name), "--throws", "0", "--fs", "100")
+        assert r.returncode == 0, r.stderr
+        seeds.append(int(re.search(r"seed (\d+)", r.stdout).group(1)))
+    assert seeds[0] != seeds[1]
+    again = run("simulate", str(tmp_path / "c"), "--throws", "0", "--fs", "100", "--seed", str(seeds[0]))
+    assert (tmp_path / "c" / "upper_arm.csv").read_bytes() == (tmp_path / "a" / "upper_arm.csv").read_bytes()
+    assert again.returncode == 0
+    assert (tmp_path / "b" / "upper_arm.csv").read_bytes() != (tmp_path / "a" / "upper_arm.csv").read_bytes()
+
+
+def test_ctrl_c_exits_130_without_a_traceback(monkeypatch, capsys):
+    from throwlab import cli
+
+    def interrupted(args):
+        raise KeyboardInterrupt
+
+    parser = cli.build_parser
+    monkeypatch.setattr(cli, "build_parser", lambda: _with_func(parser(), interrupted))
+    assert cli.main(["simulate", "x"]) == 130
+    assert "interrupted" in capsys.readouterr().err
+
+
+def _with_func(parser, func):
+    real = parser.parse_args
+    parser.parse_args = lambda argv=None: (lambda a: (setattr(a, "func", func), a)[1])(real(argv))
+    return parser
+
+
+def test_json_logs_from_the_server(tmp_path):
+    """THROWLAB_LOG_FORMAT=json: every line the server logs is one JSON object (uvicorn's start-up included)."""
+    port = free_port()
+    env = {**os.environ, "THROWLAB_LOG_FORMAT": "json", "THROWLAB_ADMIN_PASSWORD": "", "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([*CMD, "--log-level", "info", "serve", "--db", str(tmp_path / "t.db"), "--port",
+                             str(port)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+    def up() -> bool:
+        try:
+            return httpx.get(f"http://127.0.0.1:{port}{API}/health", timeout=1).status_code == 200
+        except httpx.HTTPError:
+            return proc.poll() is not None
+    try:
+        wait_for(up, 90, "the server")
+        assert proc.poll() is None
+    finally:
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=60)
+    records = [json.loads(line) for line in err.splitlines() if line.startswith("{")]
+    assert any(r["logger"].startswith("uvicorn") and "running on" in r["message"].lower() for r in records), err
+    assert all({"time", "level", "logger", "message"} <= set(r) for r in records)
+    plain = [line for line in err.splitlines() if line.strip() and not line.startswith("{")]
+    assert all(line.startswith("throwlab server:") or "first admin" in line for line in plain), plain

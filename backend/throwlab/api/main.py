@@ -52,10 +52,15 @@ log = logging.getLogger("throwlab.server")
 
 
 def _frontend_dir(settings: ServerSettings) -> Path | None:
+    """The dashboard's pages: ``THROWLAB_FRONTEND_DIR``, else the installed package's copy (``throwlab/_frontend``,
+    put there by the wheel's build: setup.py), else the checkout's top-level ``frontend/``."""
     if settings.frontend_dir is not None:
         return settings.frontend_dir if (settings.frontend_dir / "index.html").is_file() else None
-    repo = Path(throwlab.__file__).resolve().parents[2] / "frontend"
-    return repo if (repo / "index.html").is_file() else None
+    here = Path(throwlab.__file__).resolve().parent
+    for folder in (here / "_frontend", here.parents[1] / "frontend"):
+        if (folder / "index.html").is_file():
+            return folder
+    return None
 
 
 def ensure_first_admin(db: Database, settings: ServerSettings) -> str | None:
