@@ -33,7 +33,7 @@ def installed(tmp_path_factory) -> dict:
     out = tmp_path_factory.mktemp("wheel")
     src = out / "src"   # what an sdist holds: the build leaves its build/ folder there, not in the checkout
     src.mkdir()
-    for name in ("pyproject.toml", "setup.py", "README.md"):
+    for name in ("pyproject.toml", "setup.py", "README.md", "LICENSE"):
         shutil.copy2(ROOT / name, src / name)
     for folder in ("backend", "frontend"):
         shutil.copytree(ROOT / folder, src / folder, ignore=shutil.ignore_patterns("__pycache__", "*.egg-info"))
