@@ -45,7 +45,8 @@ from throwlab.store.raw import LocalRawStore
 from . import errors as api_errors
 from .headers import SecurityHeaders, add_offline_docs
 from .limits import BodySizeLimit, StrictJsonBody
-from .routes import athletes, auth, dashboard, flags, jobs, live, live_view, sensors, sessions, teams, throws, users
+from .routes import (athletes, auth, dashboard, flags, jobs, live, live_view, metrics, sensors, sessions, teams, throws,
+                     users)
 
 API_PREFIX = "/api/v1"
 log = logging.getLogger("throwlab.server")
@@ -157,7 +158,7 @@ def create_app(settings: ServerSettings | None = None) -> FastAPI:
     app.add_middleware(SecurityHeaders, hsts=settings.cookie_secure)  # outermost: on every answer, 413s too
     api_errors.install(app)  # one error shape (docs/api_errors.md), declared in the OpenAPI document
 
-    for module in (auth, users, teams, athletes, sensors, sessions, jobs, throws, flags, dashboard):
+    for module in (auth, users, teams, athletes, sensors, sessions, jobs, throws, flags, dashboard, metrics):
         app.include_router(module.router, prefix=API_PREFIX)
     app.include_router(live_view.router, prefix=API_PREFIX)  # the live 3-D view (viser, proxied)
     app.include_router(live.router, prefix=API_PREFIX)
