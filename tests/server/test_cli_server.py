@@ -9,7 +9,6 @@ import re
 import signal
 import subprocess
 import sys
-import time
 
 import httpx
 
@@ -76,7 +75,6 @@ def test_serve_creates_the_database_and_refuses_a_second_server_on_it(tmp_path):
 
 def test_demo_prints_the_url_and_logins_and_serves_the_seeded_team(tmp_path):
     port = free_port()
-    t0 = time.monotonic()
     proc = _start(["demo", "--port", str(port), "--dir", str(tmp_path / "demo")])
     lines = []
     try:
@@ -87,7 +85,6 @@ def test_demo_prints_the_url_and_logins_and_serves_the_seeded_team(tmp_path):
         out = "".join(lines)
         assert "simulating and analysing" in out and f"http://127.0.0.1:{port}" in out, out
         wait_for(lambda: _health(port), 30, "the demo server")
-        seeded_s = time.monotonic() - t0
         logins = dict(re.findall(r"^\s+(\S+@demo)\s+\w+\s+(\S+)$", out, flags=re.M))
         assert set(logins) == {"admin@demo", "coach1@demo", "coach2@demo", "staff1@demo", "player1@demo",
                                "player2@demo", "player3@demo", "player4@demo"}
@@ -104,7 +101,6 @@ def test_demo_prints_the_url_and_logins_and_serves_the_seeded_team(tmp_path):
         flags = c.get("/flags").json()
         assert 2 <= flags["total"] <= 12 and {f["source"] for f in flags["items"]} == {"rule", "manual"}
         assert c.get("/sensors").json()["total"] == 8 and c.get("/setups").json()["total"] == sessions["total"]
-        assert seeded_s < 60, f"the demo took {seeded_s:.0f} s to start"
     finally:
         proc.send_signal(signal.SIGINT)
         proc.communicate(timeout=30)

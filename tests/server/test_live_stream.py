@@ -235,6 +235,9 @@ def test_two_live_sessions_at_once_do_not_mix(srv, admin, teams):
                for sid, ev in zip(sids, events)]
     for r in readers:
         r.start()
+    # the server subscribes a reader before it sends its first status event: only then may the throws come
+    # (started at once, a fast sender's first throw could be published before a reader was listening)
+    wait_for(lambda: all(any(e == "status" for e, _ in ev) for ev in events), 30, "both event streams to open")
     clients = [LiveClient.open(srv, sid, admin) for sid in sids]
     senders = [threading.Thread(target=c.send_stream, args=(d, 3000)) for c, d in zip(clients, streams)]
     for s in senders:
