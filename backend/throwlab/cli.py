@@ -275,10 +275,12 @@ def build_parser() -> argparse.ArgumentParser:
     from .cli_calibrate import add_calibrate_parser
     from .cli_server import add_server_parsers
     from .cli_stream import add_stream_parser
+    from .cli_token import add_token_parser
 
     add_calibrate_parser(sub)
     add_server_parsers(sub)
     add_stream_parser(sub)
+    add_token_parser(sub)
     return p
 
 

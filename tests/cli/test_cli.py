@@ -234,3 +234,30 @@ def test_json_logs_from_the_server(tmp_path):
     assert all({"time", "level", "logger", "message"} <= set(r) for r in records)
     plain = [line for line in err.splitlines() if line.strip() and not line.startswith("{")]
     assert all(line.startswith("throwlab server:") or "first admin" in line for line in plain), plain
+
+
+def test_token_creates_a_bearer_token_from_a_login(tmp_path):
+    """``throwlab token EMAIL`` (issue 13.4): the token alone on stdout, usable at once; a wrong password is an
+    exit-2 message; no password and no terminal says how to give one."""
+    from tests.server.conftest import ADMIN_EMAIL, ADMIN_PASSWORD, ServerProcess
+
+    server = ServerProcess(tmp_path / "srv").start()
+    try:
+        env = {**os.environ, "THROWLAB_PASSWORD": ADMIN_PASSWORD}
+        r = subprocess.run([*CMD, "token", ADMIN_EMAIL, "--server", server.url, "--name", "nightly"], env=env,
+                           capture_output=True, text=True, timeout=60, stdin=subprocess.DEVNULL)
+        assert r.returncode == 0, r.stderr
+        token = r.stdout.strip()
+        assert "\n" not in token and "expires" in r.stderr
+        me = httpx.get(f"{server.url}{API}/auth/me", headers={"Authorization": f"Bearer {token}"}, timeout=10)
+        assert me.status_code == 200 and me.json()["email"] == ADMIN_EMAIL
+        bad = subprocess.run([*CMD, "token", ADMIN_EMAIL, "--server", server.url],
+                             env={**env, "THROWLAB_PASSWORD": "not-the-password"}, capture_output=True, text=True,
+                             timeout=60, stdin=subprocess.DEVNULL)
+        assert bad.returncode == 2 and "login refused (401)" in bad.stderr
+        none = subprocess.run([*CMD, "token", ADMIN_EMAIL, "--server", server.url],
+                              env={k: v for k, v in env.items() if k != "THROWLAB_PASSWORD"}, capture_output=True,
+                              text=True, timeout=60, stdin=subprocess.DEVNULL)
+        assert none.returncode == 2 and "THROWLAB_PASSWORD" in none.stderr
+    finally:
+        server.stop()
