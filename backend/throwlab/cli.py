@@ -112,7 +112,7 @@ def _body_line(athlete, ball_mass_kg: float) -> str:
 def cmd_analyze(args: argparse.Namespace) -> int:
     from .formats.bundle import load_bundle
     from .formats.errors import InputError
-    from .formats.results_json import NonFiniteResult, dumps_strict, session_to_dict, write_json_atomic
+    from .formats.results_json import NonFiniteResult, dumps_fast, session_to_dict, write_json_atomic
     from .motion.errors import AnalysisError
     from .motion.pipeline import analyze_session
 
@@ -149,9 +149,10 @@ def cmd_analyze(args: argparse.Namespace) -> int:
     to_stdout = args.json == "-"
     try:  # strict JSON and a table of numbers: a NaN is an error, not a result
         if to_stdout:
-            sys.stdout.write(dumps_strict(session_to_dict(result, bundle.athlete, ball)) + "\n")
+            sys.stdout.buffer.write(dumps_fast(session_to_dict(result, bundle.athlete, ball, arrays=True)) + b"\n")
+            sys.stdout.flush()
         elif args.json:
-            write_json_atomic(args.json, session_to_dict(result, bundle.athlete, ball))
+            write_json_atomic(args.json, session_to_dict(result, bundle.athlete, ball, arrays=True))
         _check_finite(result)
     except NonFiniteResult as e:
         return _fail(f"{args.bundle}: {e}")

@@ -24,3 +24,24 @@ def test_the_array_form_writes_the_same_json_and_metrics():
     assert as_orjson == orjson.dumps(lists)
     assert json.loads(as_orjson) == json.loads(json.dumps(lists))
     assert throw_metrics(arrays) == throw_metrics(lists) and throw_metrics(lists)["arm_slot_deg"] is not None
+
+
+def test_the_fast_writer_gives_the_same_session_json_and_stays_strict(tmp_path):
+    """``dumps_fast`` (orjson, numpy arrays: what ``throwlab analyze --json`` writes) against the standard
+    library's strict JSON of the list form: the same values everywhere; a NaN still refuses, naming where
+    (orjson alone would have written null)."""
+    from throwlab.formats.results_json import NonFiniteResult, dumps_fast, dumps_strict, session_to_dict
+
+    sim = simulate_session(SimulationSettings(fs_hz=250.0, n_throws=1, seed=13))
+    res = analyze_session(sim.recording, sim.athlete)
+    fast = json.loads(dumps_fast(session_to_dict(res, sim.athlete, 0.145, arrays=True)))
+    slow = json.loads(dumps_strict(session_to_dict(res, sim.athlete, 0.145)))
+    assert fast == slow and fast["throws"]
+    doc = session_to_dict(res, arrays=True)
+    doc["throws"][0]["rotations_dps"]["elbow_fx_es"][5] = np.nan
+    try:
+        dumps_fast(doc)
+    except NonFiniteResult as e:
+        assert e.path == "throws[0].rotations_dps.elbow_fx_es[5]"
+    else:
+        raise AssertionError("a NaN was written")

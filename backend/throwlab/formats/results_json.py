@@ -12,6 +12,7 @@ import tempfile
 from pathlib import Path
 
 import numpy as np
+import orjson
 from scipy.spatial.transform import Rotation
 
 from ..motion.anthropometry import SEGMENT_PARAMETERS, SEGMENTS, TABLE_CITATIONS, Athlete
@@ -146,10 +147,11 @@ def sensor_position_to_dict(p: SensorPosition) -> dict:
             "disagrees": p.disagrees}
 
 
-def session_to_dict(res: SessionResult, athlete: Athlete | None = None, ball_mass_kg: float | None = None) -> dict:
+def session_to_dict(res: SessionResult, athlete: Athlete | None = None, ball_mass_kg: float | None = None,
+                    arrays: bool = False) -> dict:
     """The whole session in the output contract; with ``athlete`` and ``ball_mass_kg`` (what the analysis was
     given) also the contract's ``athlete`` and ``ball`` objects (:func:`athlete_to_dict`,
-    :func:`ball_to_dict`)."""
+    :func:`ball_to_dict`). ``arrays``: the throws' series as numpy arrays (for :func:`dumps_fast`)."""
     out = {
         "sample_rate_hz": round(res.sample_rate_hz, 6),
         "handedness": res.handedness,
@@ -179,7 +181,7 @@ def session_to_dict(res: SessionResult, athlete: Athlete | None = None, ball_mas
                 out["athlete"]["body_model"]["sources"][seg]["sensor_position_m"] = POSITION_SOURCE[p.source]
     if ball_mass_kg is not None:
         out["ball"] = ball_to_dict(ball_mass_kg)
-    out["throws"] = [throw_to_dict(th) for th in res.throws]
+    out["throws"] = [throw_to_dict(th, arrays) for th in res.throws]
     return out
 
 
@@ -227,20 +229,35 @@ def dumps_strict(obj, **kwargs) -> str:
         raise NonFiniteResult(where) from None
 
 
+def dumps_fast(obj) -> bytes:
+    """Strict, compact JSON of ``obj`` by orjson, numpy arrays included (``session_to_dict(..., arrays=True)``):
+    the same JSON as :func:`dumps_strict` apart from number formatting, ~10× sooner for a long session. orjson
+    would write NaN as null, so non-finite values are looked for first (fast on arrays).
+
+    Raises:
+        NonFiniteResult: ``obj`` holds NaN or ±Infinity (named by its path).
+    """
+    where = find_non_finite(obj)
+    if where is not None:
+        raise NonFiniteResult(where)
+    return orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY)
+
+
 def write_json_atomic(path: str | os.PathLike, obj: dict) -> None:
-    """Write ``obj`` as strict JSON to ``path`` through a temporary file: a reader never sees half a file.
+    """Write ``obj`` as strict JSON (:func:`dumps_fast`) to ``path`` through a temporary file: a reader never
+    sees half a file.
 
     Raises:
         NonFiniteResult: ``obj`` holds NaN or ±Infinity; nothing is written.
     """
-    text = dumps_strict(obj, separators=(",", ":"))
+    text = dumps_fast(obj)
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent or ".")
     try:
         umask = os.umask(0)
         os.umask(umask)
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes 0600; a results file is as readable as any other
-        with os.fdopen(fd, "w") as f:
+        with os.fdopen(fd, "wb") as f:
             f.write(text)
         os.replace(tmp, path)
     except BaseException:
