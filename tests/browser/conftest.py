@@ -21,10 +21,18 @@ def shots(tmp_path_factory) -> Path:
     return out
 
 
+def require_chromium() -> None:
+    """Fail (not skip: the dashboard must be tested) with the way to install it when the browser is missing."""
+    if not (os.path.isfile(CHROMIUM) and os.access(CHROMIUM, os.X_OK)):
+        pytest.fail(f"the browser tests drive Debian's chromium, which is not installed ({CHROMIUM}): "
+                    "apt-get install chromium (as root; .ci/run does it)", pytrace=False)
+
+
 @pytest.fixture(scope="module")
 def browser():
     from playwright.sync_api import sync_playwright
 
+    require_chromium()
     with sync_playwright() as p:
         b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
         yield b

@@ -95,3 +95,19 @@ def test_a_data_folder_left_loose_by_an_older_version_is_tightened_at_start(tmp_
         assert _loose(server) == []
     finally:
         server.stop()
+
+
+def test_a_live_sessions_stream_file_is_private_too(tmp_path):
+    """A live session's raw stream file (data/live/<id>.txt, created when the session is) was 0644."""
+    with umask(0o022):
+        server = ServerProcess(tmp_path / "live").start()
+    try:
+        admin = Api(server, ADMIN_EMAIL, ADMIN_PASSWORD)
+        team = admin.ok("POST", "/teams", 201, json={"name": "Modes live"})
+        ids = make_users(admin, team["id"], "modeslive")
+        admin.ok("POST", "/live", 201, json={"athlete_id": ids["athlete"]})
+        streams = list((server.data / "live").glob("*.txt"))
+        assert streams and all(_mode(p) == 0o600 for p in streams), [(p.name, oct(_mode(p))) for p in streams]
+        assert _loose(server) == []
+    finally:
+        server.stop()

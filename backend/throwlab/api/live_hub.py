@@ -337,7 +337,7 @@ class LiveRun:
         self._last_save = time.monotonic()
         self._saved_stats: str | None = None
         self.inbox = _Inbox(self.settings.max_pending_bytes)
-        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o644)
+        self._fd = os.open(path, os.O_WRONLY | os.O_APPEND | os.O_CREAT, 0o600)
         #: (throw index, s in the analyzer feed that found it, s from then until it was committed), newest last
         self.timings: collections.deque[tuple[int, float, float]] = collections.deque(maxlen=100)
         self._replay_data: bytes | None = data  # handed to the worker, then dropped (not kept by the thread)

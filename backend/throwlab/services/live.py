@@ -280,7 +280,7 @@ def create_live(w: Any, scope: Scope, data_dir: Path, live_dir: Path, *, athlete
 
 def _create_empty(path: Path) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+    fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o600)
     try:
         os.fsync(fd)
     finally:
