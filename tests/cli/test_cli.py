@@ -18,7 +18,7 @@ import numpy as np
 import pytest
 
 import throwlab
-from tests.server.conftest import API, free_port, wait_for
+from tests.server.conftest import API, free_port, wait_healthy
 
 CMD = [sys.executable, "-m", "throwlab"]
 
@@ -217,14 +217,8 @@ def test_json_logs_from_the_server(tmp_path):
     env = {**os.environ, "THROWLAB_LOG_FORMAT": "json", "THROWLAB_ADMIN_PASSWORD": "", "PYTHONUNBUFFERED": "1"}
     proc = subprocess.Popen([*CMD, "--log-level", "info", "serve", "--db", str(tmp_path / "t.db"), "--port",
                              str(port)], env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-
-    def up() -> bool:
-        try:
-            return httpx.get(f"http://127.0.0.1:{port}{API}/health", timeout=1).status_code == 200
-        except httpx.HTTPError:
-            return proc.poll() is not None
     try:
-        wait_for(up, 90, "the server")
+        wait_healthy(f"http://127.0.0.1:{port}", proc, 90, "the server")
         assert proc.poll() is None
     finally:
         proc.send_signal(signal.SIGINT)

@@ -17,7 +17,7 @@ from pathlib import Path
 import httpx
 import yaml
 
-from tests.server.conftest import API, free_port, wait_for
+from tests.server.conftest import free_port, wait_healthy
 
 ROOT = Path(__file__).resolve().parents[2]
 DOCKER = ROOT / "docker"
@@ -85,12 +85,7 @@ def test_the_image_command_and_health_check_work_outside_docker(tmp_path):
     env = {**os.environ, **_env(stage), "THROWLAB_DB": str(tmp_path / "throwlab.db"), "THROWLAB_ADMIN_PASSWORD": ""}
     proc = subprocess.Popen(cmd, cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        def up() -> bool:
-            try:
-                return httpx.get(f"http://127.0.0.1:{port}{API}/health", timeout=1).status_code == 200
-            except httpx.HTTPError:
-                return proc.poll() is not None
-        wait_for(up, 90, "the image's command")
+        wait_healthy(f"http://127.0.0.1:{port}", proc, 90, "the image's command")
         assert proc.poll() is None
         assert httpx.get(f"http://127.0.0.1:{port}/", timeout=10).status_code == 200
         check = [sys.executable, *health[1:]]

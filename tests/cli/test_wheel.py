@@ -23,7 +23,7 @@ from urllib.parse import urljoin
 import httpx
 import pytest
 
-from tests.server.conftest import API, free_port, wait_for
+from tests.server.conftest import free_port, wait_healthy
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -83,12 +83,7 @@ def test_the_installed_server_serves_the_dashboard_and_the_stream_command_runs(i
     try:
         base = f"http://127.0.0.1:{port}"
 
-        def up() -> bool:
-            try:
-                return httpx.get(f"{base}{API}/health", timeout=1).status_code == 200
-            except httpx.HTTPError:
-                return proc.poll() is not None
-        wait_for(up, 90, "the installed server")
+        wait_healthy(base, proc, 90, "the installed server")
         assert proc.poll() is None
         index = httpx.get(f"{base}/", timeout=10)
         assert index.status_code == 200 and "<html" in index.text.lower(), (index.status_code, index.text[:200])

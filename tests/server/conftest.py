@@ -50,6 +50,22 @@ def wait_for(predicate: Callable[[], object], timeout: float, what: str, interva
         time.sleep(interval)
 
 
+def wait_healthy(url: str, proc: subprocess.Popen, timeout: float, what: str) -> None:
+    """Wait until ``GET {url}/api/v1/health`` answers 200; AssertionError when ``proc`` exits first or the time
+    runs out (the message names ``what``)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        if proc.poll() is not None:
+            raise AssertionError(f"{what} exited with {proc.returncode}")
+        try:
+            if httpx.get(f"{url}{API}/health", timeout=1.0).status_code == 200:
+                return
+        except httpx.HTTPError:
+            pass
+        time.sleep(0.1)
+    raise AssertionError(f"{what} did not answer within {timeout:.0f} s")
+
+
 class ServerProcess:
     """A real throwlab server (uvicorn) on 127.0.0.1 with its own SQLite file under ``root``."""
 
@@ -77,18 +93,12 @@ class ServerProcess:
              "--host", "127.0.0.1", "--port", str(self.port), "--log-level", "warning"],
             env=env, stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         log.close()
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise AssertionError(f"the server exited with {self.proc.returncode}:\n{self.log.read_text()}")
-            try:
-                if httpx.get(f"{self.url}{API}/health", timeout=1.0).status_code == 200:
-                    return self
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        self.kill()
-        raise AssertionError(f"the server did not answer within {timeout:.0f} s:\n{self.log.read_text()}")
+        try:
+            wait_healthy(self.url, self.proc, timeout, "the server")
+        except AssertionError as e:
+            self.kill()
+            raise AssertionError(f"{e}:\n{self.log.read_text()}") from None
+        return self
 
     def children(self) -> list[int]:
         """Pids of the server's child processes (its workers), from /proc."""

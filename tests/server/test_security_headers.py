@@ -19,6 +19,8 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 
+from tests.browser.conftest import browser  # noqa: F401  (the browser tests' fixture: Debian's chromium)
+
 from .conftest import API, PASSWORD, Api, make_users, zip_bytes
 
 COMMON = {"x-content-type-options": "nosniff", "referrer-policy": "no-referrer"}
@@ -103,18 +105,6 @@ def test_docs_are_served_from_this_server(ctx):
         csp = _csp(r)
         assert hashes <= set(csp["script-src"].split()) and "'unsafe-inline'" not in csp["script-src"], csp
 
-
-@pytest.fixture(scope="module")
-def browser():
-    from playwright.sync_api import sync_playwright
-
-    from tests.browser.conftest import ARGS, CHROMIUM, require_chromium
-
-    require_chromium()
-    with sync_playwright() as p:
-        b = p.chromium.launch(executable_path=CHROMIUM, args=ARGS)
-        yield b
-        b.close()
 
 
 class Watch:

@@ -17,12 +17,12 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
-import time
 
 import httpx
 import pytest
 
-from .conftest import ADMIN_EMAIL, ADMIN_PASSWORD, API, PASSWORD, Api, ServerProcess, free_port, make_users
+from .conftest import (ADMIN_EMAIL, ADMIN_PASSWORD, API, PASSWORD, Api, ServerProcess, free_port, make_users,
+                       wait_healthy)
 
 
 class Serve(ServerProcess):
@@ -36,18 +36,12 @@ class Serve(ServerProcess):
             self.proc = subprocess.Popen([sys.executable, "-m", "throwlab.cli_server", "serve", "--host", "127.0.0.1",
                                           "--port", str(self.port)], env=env, stdout=log, stderr=subprocess.STDOUT,
                                          start_new_session=True)
-        deadline = time.monotonic() + timeout
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise AssertionError(f"the server exited with {self.proc.returncode}:\n{self.log.read_text()}")
-            try:
-                if httpx.get(f"{self.url}{API}/health", timeout=1.0).status_code == 200:
-                    return self
-            except httpx.HTTPError:
-                pass
-            time.sleep(0.1)
-        self.kill()
-        raise AssertionError(f"the server did not answer within {timeout:.0f} s:\n{self.log.read_text()}")
+        try:
+            wait_healthy(self.url, self.proc, timeout, "the server")
+        except AssertionError as e:
+            self.kill()
+            raise AssertionError(f"{e}:\n{self.log.read_text()}") from None
+        return self
 
 
 def _client(srv: ServerProcess, source: str = "127.0.0.1") -> httpx.Client:

@@ -34,8 +34,15 @@ def make_private_dir(path: Path) -> bool:
     the umask. Parents that existed are left alone; parents created here are 0700 too. Returns whether the
     mode had to change (an older or hand-made folder was looser)."""
     path = Path(path)
+    create_private_dirs(path)
+    return _chmod(path, PRIVATE_DIR_MODE)
+
+
+def create_private_dirs(path: Path) -> None:
+    """Create ``path``'s missing folders (``path`` included), each mode 0700 whatever the umask; folders that
+    exist are left as they are (another process may create one at the same time: no error)."""
     missing = []
-    p = path
+    p = Path(path)
     while not p.exists() and p != p.parent:
         missing.append(p)
         p = p.parent
@@ -43,8 +50,8 @@ def make_private_dir(path: Path) -> bool:
         try:
             os.mkdir(p, PRIVATE_DIR_MODE)
         except FileExistsError:
-            pass
-    return _chmod(path, PRIVATE_DIR_MODE)
+            continue
+        os.chmod(p, PRIVATE_DIR_MODE)
 
 
 def make_private_file(path: Path) -> bool:

@@ -52,7 +52,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Iterable, Iterator, Protocol
 
-from .lock import PRIVATE_DIR_MODE, PRIVATE_FILE_MODE, make_private_dir
+from .lock import PRIVATE_DIR_MODE, PRIVATE_FILE_MODE, create_private_dirs, make_private_dir
 
 #: The staging area of uploads, inside the store's root (the same file system: promoting is a rename).
 STAGING_DIR = ".staging"
@@ -186,17 +186,7 @@ class LocalRawStore:
     @staticmethod
     def _mkdirs(path: Path) -> None:
         """``path``'s missing folders, each mode 0700."""
-        missing = []
-        p = path
-        while not p.is_dir():
-            missing.append(p)
-            p = p.parent
-        for p in reversed(missing):
-            try:
-                os.mkdir(p, PRIVATE_DIR_MODE)
-            except FileExistsError:
-                continue
-            os.chmod(p, PRIVATE_DIR_MODE)  # whatever the umask
+        create_private_dirs(path)
 
     def _write_file(self, directory: Path, data: bytes) -> Path:
         """``data`` in a new ``.partial-`` file of ``directory`` (mode 0600), fsynced; returns its path. The
